@@ -3,6 +3,8 @@ version of the paper's fault run with the paper's H-infinity controller."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -85,3 +87,73 @@ def test_bad_input(loop):
         diagnose(components, _short(), plant.trim_point, scale=1.5)
     with pytest.raises(InputError, match="noise"):
         diagnose(components, _short(noise_std=(0.1, 0.1, 0.01)), plant.trim_point)
+
+
+def test_term_decomposition_adds_up_to_the_observed_departure(loop, diagnosed):
+    # the nonlinear run is the linear loop plus the model error e(t) as an input: injected
+    # into the linear loop, e reproduces every signal of the nonlinear run, and the parts
+    # of the terms add up to the observed departure at its peak
+    _, components = loop
+    diagnosis, _ = diagnosed
+    parts = diagnosis.decomposition
+    assert set(parts.signals) == {"q", "alpha", "elevator", *components.residual_signals}
+    for signal in parts.signals:
+        observed, scale = parts.observed_peak[signal], parts.linear_peak[signal]
+        # the same departure as the check's (relative to the same linear peak)
+        assert observed / scale == pytest.approx(diagnosis.relative_deviation[signal], rel=1e-6)
+        assert parts.superposition_mismatch[signal] < 1e-3, signal
+        total = sum(parts.term_at_peak[signal].values())
+        assert abs(abs(total) - observed) <= parts.superposition_mismatch[signal] * scale + 1e-12, signal
+        finer = sum(v for k, v in parts.channel_at_peak[signal].items())
+        assert finer == pytest.approx(total, rel=1e-9, abs=1e-15), signal
+        assert parts.dominant_term(signal) in ("gravity", "aerodynamics")
+    data = diagnosis.to_dict()["decomposition"]
+    assert set(data["term_peak"]["q"]) == {"gravity", "aerodynamics"}
+
+
+def test_elevator_fault_rejection_matches_the_study_loop(loop, diagnosed):
+    # independent construction: the study's closed loop (sim.closed_loop) at the same
+    # frequencies, from f_elevator to q
+    from robustfdi.sim.closed_loop import closed_loop
+
+    _, components = loop
+    diagnosis, _ = diagnosed
+    rejection = diagnosis.elevator_fault_rejection
+    system = closed_loop(components)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (system.A, system.B, system.C, system.D))
+    j, i = list(system.input_labels).index("f_elevator"), list(system.output_labels).index("q")
+    for w, gain in zip(rejection["frequencies_rad_s"], rejection["q_deg_s_per_deg"]):
+        reference = abs(C[i] @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B[:, j]) + D[i, j])
+        assert gain == pytest.approx(reference, rel=1e-8)
+    # q = theta' on the airframe: |theta| = |q| / w (both from the loop with model-error inputs)
+    for w, q, theta in zip(rejection["frequencies_rad_s"], rejection["q_deg_s_per_deg"],
+                           rejection["theta_deg_per_deg"]):
+        assert theta == pytest.approx(q / w, rel=1e-8)
+    poles = np.linalg.eigvals(A)
+    assert rejection["slowest_pole"][0] == pytest.approx(poles.real[np.argmin(np.abs(poles.real))], rel=1e-8)
+
+
+def test_exact_q_residual_reads_slow_offsets_by_the_flight_path_kinematics(loop):
+    # an exact filter's q residual must be blind to the elevator fault, also statically:
+    # its static row h has h_q = 1 and h . G_el(0) = 0; what it makes of a slow an offset
+    # is, to leading order, the wings-level kinematics q = gamma' = (g / VT)(an - cos gamma):
+    # -57.3 g/VT = -3.672 deg/s per g.  Measured: -3.611 (this 7-state design), -3.655 (the
+    # noise-optimal one, docs/notes/nlcheck.md); the rest is the linear model's thrust and
+    # drag terms in its low-frequency q-an relation, which the kinematics leaves out.
+    import control as ct
+
+    from robustfdi.aircraft.data import f16_data
+    from robustfdi.study.model_error import residual_static_rows
+
+    plant, components = loop
+    af = plant.airframe
+    G = ct.ss(af.A, af.B[:, [0]], af.C, af.D[:, [0]], states=list(af.state_labels), inputs=["elevator"],
+              outputs=list(af.output_labels))
+    augmented = pitch_axis_filters(G, actuator=plant.actuator, an_sensor=plant.sensors["an"]).augmented
+    rows = residual_static_rows(loop_components(plant, components.controller, augmented))
+    h = np.asarray(rows["residual_q_sensor"])
+    static_elevator = np.asarray(af.C) @ np.linalg.solve(-np.asarray(af.A), np.asarray(af.B)[:, 0]) + np.asarray(af.D)[:, 0]
+    assert h[1] == pytest.approx(1.0, abs=1e-9)
+    assert abs(h @ static_elevator) < 1e-9 * np.abs(h).max() * np.abs(static_elevator).max()
+    kinematics = -math.degrees(f16_data().gravity / plant.trim_point.vt)
+    assert h[2] == pytest.approx(kinematics, rel=0.02)

@@ -22,7 +22,11 @@ with its linear peak.  A departure has few possible causes, and each leaves its 
 :func:`diagnose` reruns the loop (linear and nonlinear) at amplitude scale ``s``
 (default 0.5) and at full amplitude with the nonlinear states recorded, measures the
 limits' activity, the scaling exponent of each signal's relative departure and the
-flight-path excursion (VT, θ) that drives it, and draws the evidence.
+flight-path excursion (VT, θ) that drives it, splits every signal's departure by
+nonlinear term (gravity, aerodynamics; :mod:`robustfdi.study.model_error`, verified by
+superposition through the linear loop), reports how strongly the loop rejects an
+elevator offset at low frequency (the drift's size) and the residuals' static rows (what
+a residual reads a slow measurement offset as), and draws the evidence.
 """
 
 from __future__ import annotations
@@ -36,6 +40,8 @@ from robustfdi.errors import InputError
 from robustfdi.sim.closed_loop import simulate_linear, simulate_nonlinear
 from robustfdi.sim.scenarios import PiecewiseConstant
 from robustfdi.study import figures as figs
+from robustfdi.study.model_error import (ModelErrorDecomposition, decompose, elevator_fault_rejection,
+                                         residual_static_rows)
 
 
 @dataclass(frozen=True)
@@ -51,7 +57,11 @@ class NonlinearDeviation:
     excursions of VT and θ from trim, ``min_altitude_change_ft`` the lowest altitude
     relative to trim that its flight path implies (altitude held in the run itself);
     ``noise_free`` that the run had no sensor noise;
-    ``cause`` the conclusion in words.
+    ``decomposition`` the departure of every signal split by nonlinear term
+    (:class:`robustfdi.study.model_error.ModelErrorDecomposition`);
+    ``elevator_fault_rejection`` the loop's low-frequency gains from an elevator offset to
+    q and θ and its slowest pole; ``residual_static_rows`` each residual's static gain from
+    y_alpha, y_q, y_an; ``cause`` the conclusion in words.
     """
 
     scale: float
@@ -66,6 +76,9 @@ class NonlinearDeviation:
     max_pitch_change_deg: float
     min_altitude_change_ft: float
     noise_free: bool
+    decomposition: ModelErrorDecomposition
+    elevator_fault_rejection: dict
+    residual_static_rows: dict
     cause: str
 
     def to_dict(self) -> dict:
@@ -76,7 +89,9 @@ class NonlinearDeviation:
                 "position_limit_deg": self.position_limit_deg, "max_speed_change_ft_s": self.max_speed_change_ft_s,
                 "max_pitch_change_deg": self.max_pitch_change_deg,
                 "min_altitude_change_ft": self.min_altitude_change_ft, "noise_free": self.noise_free,
-                "cause": self.cause}
+                "decomposition": self.decomposition.to_dict(),
+                "elevator_fault_rejection": dict(self.elevator_fault_rejection),
+                "residual_static_rows": dict(self.residual_static_rows), "cause": self.cause}
 
 
 def _scaled(signal: PiecewiseConstant, scale: float) -> PiecewiseConstant:
@@ -102,13 +117,15 @@ def _recording_simulate():
 
 
 def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_tol: float = 0.25,
-             path=None) -> tuple[NonlinearDeviation, object]:
+             superposition_rtol: float = 1e-3, path=None) -> tuple[NonlinearDeviation, object]:
     """Diagnose the nonlinear-vs-linear departure of ``scenario`` (noise free) for the loop
     ``components`` (``sim.LoopComponents``) at ``trim_point``.
 
     ``scale`` in (0, 1): the amplitude factor of the second pair of runs.
     ``exponent_tol``: a signal's departure counts as second order when its exponent is
-    within this of 1 (and as a linear-model mismatch when within it of 0).  ``path``:
+    within this of 1 (and as a linear-model mismatch when within it of 0).
+    ``superposition_rtol``: the term decomposition's verification
+    (:func:`robustfdi.study.model_error.decompose`).  ``path``:
     where to write the figure (None: no figure).  Returns (diagnosis, figure path or None).
     """
     from robustfdi.aircraft.simulate import (ACTUATOR_BANDWIDTH_RAD_S, ELEVATOR_LIMIT_DEG,
@@ -142,11 +159,20 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
     climb = states[:, 0] * np.sin(states[:, 2] - states[:, 1])
     altitude = np.concatenate([[0.0], np.cumsum(0.5 * (climb[1:] + climb[:-1]) * np.diff(nonlinear.t))])
     worst = max(full, key=full.get)
+    decomposition = decompose(components, scenario, trim_point, nonlinear, kept["result"], signals=signals,
+                              superposition_rtol=superposition_rtol)
+    rejection = elevator_fault_rejection(components)
     limits_idle = rate < ELEVATOR_RATE_LIMIT_DEG_S and position < ELEVATOR_LIMIT_DEG
     if limits_idle and abs(exponent[worst] - 1.0) <= exponent_tol:
+        shares = decomposition.term_at_peak[worst]
+        split = ", ".join(f"{term} {value:+.3g}" for term, value in shares.items())
         cause = (f"nonlinear flight dynamics: the largest departure ({worst}, {full[worst]:.3g}) is second order in "
-                 f"the amplitude (exponent {exponent[worst]:.2f}); the motion reaches VT {speed:.1f} ft/s and "
-                 f"theta {pitch:.1f} deg from trim (altitude {float(altitude.min()):+.0f} ft); the actuator limits never act (rate {rate:.3g} of "
+                 f"the amplitude (exponent {exponent[worst]:.2f}); at its peak it is {split} "
+                 f"(of {decomposition.observed_peak[worst]:.3g}, by superposition through the linear loop); the "
+                 f"motion reaches VT {speed:.1f} ft/s and theta {pitch:.1f} deg from trim (altitude "
+                 f"{float(altitude.min()):+.0f} ft): the loop passes an elevator offset to q with "
+                 f"{rejection['q_deg_s_per_deg'][-1]:.3g} deg/s per deg at {rejection['frequencies_rad_s'][-1]:g} "
+                 f"rad/s; the actuator limits never act (rate {rate:.3g} of "
                  f"{ELEVATOR_RATE_LIMIT_DEG_S:g} deg/s, |elevator| {position:.3g} of {ELEVATOR_LIMIT_DEG:g} deg) "
                  "and the run is noise free")
     elif limits_idle and abs(exponent[worst]) <= exponent_tol:
@@ -158,7 +184,8 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
     else:
         cause = f"undetermined: exponent {exponent[worst]:.2f} of the largest departure ({worst}) is neither 0 nor 1"
     diagnosis = NonlinearDeviation(scale, full, reduced, exponent, rate, ELEVATOR_RATE_LIMIT_DEG_S, position,
-                                   ELEVATOR_LIMIT_DEG, speed, pitch, float(altitude.min()), True, cause)
+                                   ELEVATOR_LIMIT_DEG, speed, pitch, float(altitude.min()), True, decomposition,
+                                   rejection, residual_static_rows(components), cause)
     figure = None if path is None else _figure(linear, nonlinear, linear_small, nonlinear_small, states, altitude,
                                                trim_point, worst, diagnosis, path)
     return diagnosis, figure
@@ -167,7 +194,7 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
 def _figure(linear, nonlinear, linear_small, nonlinear_small, states, altitude, trim_point, worst, diagnosis, path):
     t = linear.t
     s = diagnosis.scale
-    figure, axes = figs.new_figure(3, 1, height=2.6)
+    figure, axes = figs.new_figure(4, 1, height=2.6)
     ax = axes[0, 0]
     ax.plot(t, linear[worst], label=f"{worst}, linear")
     ax.plot(t, nonlinear[worst], "--", label=f"{worst}, nonlinear F-16")
@@ -184,9 +211,17 @@ def _figure(linear, nonlinear, linear_small, nonlinear_small, states, altitude, 
     ax.plot(t, np.degrees(states[:, 2] - trim_point.state[2]), label="θ − θ0 (deg)")
     ax.plot(t, altitude / 10.0, label="altitude change / 10 (ft), implied")
     ax.set_ylabel("nonlinear excursion")
-    ax.set_xlabel("time (s)")
     ax.set_title(f"nonlinear excursion; rate {diagnosis.max_actuator_rate_deg_s:.3g} of "
                  f"{diagnosis.rate_limit_deg_s:g} deg/s, |elevator| {diagnosis.max_elevator_abs_deg:.3g} deg")
+    ax = axes[3, 0]
+    parts = diagnosis.decomposition.series[worst]
+    ax.plot(t, parts["observed"], "k-", linewidth=2, label="NL − linear (observed)")
+    for term, values in parts.items():
+        if term != "observed":
+            ax.plot(t, values, "--", label=f"{term} term alone (linear loop)")
+    ax.set_ylabel("departure")
+    ax.set_xlabel("time (s)")
+    ax.set_title(f"{worst}: split by nonlinear term (the parts add up)")
     for ax in axes[:, 0]:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize="small")
