@@ -18,7 +18,10 @@ Sections:
 3. candidate (b), the gravity term as a decoupled nuisance: the invariant zeros of
    (A, [b_elevator, e_alpha'], [C_alpha; C_an]);
 4. candidate (c), the controller: mu_RP and the elevator-offset rejection of the D-K
-   iterates (the descent 1.524 -> 1.359) (``--skip-dk`` leaves it out).
+   iterates (the descent 1.524 -> 1.359) (``--skip-dk`` leaves it out); with
+   ``--offset-weights c1 c2 ...`` also D-K on the paper's plant plus an actuator-offset
+   performance input (entering as the uncertainty input d does, weight c), its
+   controller's mu_RP re-analysed on the paper's plant.
 
 Uses private helpers of robustfdi.fdi.noise_optimal (the search's parameter encoding).
 """
@@ -183,11 +186,33 @@ def section_controller(plant, filters, main):
               f"{[round(g, 4) for g in rejection['q_deg_s_per_deg']]}, slowest pole {rejection['slowest_pole']}")
 
 
+def section_offset_channel(plant, filters, main, weights):
+    from robustfdi.robust.dk import dksyn
+    from robustfdi.robust.mu import mu_analysis
+    from robustfdi.robust.norms import lft_lower
+
+    P = plant.P
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (P.A, P.B, P.C, P.D))
+    d = list(P.input_labels).index("d")
+    performance = [plant.blocks[1][0] + 1, plant.blocks[1][1]]
+    for weight in weights:
+        # the offset input goes last among the exogenous ones (just before the control input)
+        at = P.ninputs - plant.ncon
+        extended = ct.ss(A, np.insert(B, at, weight * B[:, d], axis=1), C, np.insert(D, at, weight * D[:, d], axis=1))
+        dk = dksyn(extended, plant.nmeas, plant.ncon, [list(plant.blocks[0]), performance], max_iter=15,
+                   max_dscale_order=4, tol=0.0, patience=1, w=np.geomspace(1e-6, 1e3, 181))
+        rp = mu_analysis(lft_lower(P, dk.K, plant.nmeas, plant.ncon), [list(b) for b in plant.blocks]).rp_peak
+        rejection = elevator_fault_rejection(loop_components(plant, dk.K, filters[main]))
+        print(f"   offset weight {weight:g}: {rp.lower:.4f} <= mu_RP (paper's plant) <= {rp.upper:.4f}, "
+              f"|f_elevator -> q| {[round(g, 4) for g in rejection['q_deg_s_per_deg']]}")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--design-dir", default=None)
     parser.add_argument("--evaluations", type=int, default=400)
     parser.add_argument("--skip-dk", action="store_true")
+    parser.add_argument("--offset-weights", type=float, nargs="*", default=())
     args = parser.parse_args()
     preset, plant, K, filters, main_filter, model = study_objects(args.design_dir)
     components, scenario = section_diagnosis(preset, plant, K, filters, main_filter)
@@ -195,6 +220,7 @@ def main():
     section_nuisance(aug)
     if not args.skip_dk:
         section_controller(plant, filters, main_filter)
+        section_offset_channel(plant, filters, main_filter, args.offset_weights)
 
 
 if __name__ == "__main__":
