@@ -40,10 +40,19 @@ def test_results_json_schema(study):
     assert "residual_noise_closed_loop" in names
     assert all(c["passed"] for c in results["checks"] if c["name"] != "nonlinear_vs_linear")
     # with the D-K controller of mu 1.3594 the nonlinear run departs (0.68 of the q
-    # residual's linear peak): a failed check comes with its diagnosis (docs/VALIDATION.md)
+    # residual's linear peak): a failed check comes with its diagnosis, whose split by
+    # nonlinear term reproduces the departure the check measured (docs/notes/nlcheck.md)
     nonlinear = next(c for c in results["checks"] if c["name"] == "nonlinear_vs_linear")
     if not nonlinear["passed"]:
-        assert results["nonlinear_deviation"]["cause"].startswith("nonlinear flight dynamics")
+        diagnosis = results["nonlinear_deviation"]
+        assert diagnosis["cause"].startswith("nonlinear flight dynamics")
+        parts = diagnosis["decomposition"]
+        worst = max(diagnosis["relative_deviation"], key=diagnosis["relative_deviation"].get)
+        assert parts["observed_peak"][worst] / parts["linear_peak"][worst] == pytest.approx(nonlinear["value"],
+                                                                                              rel=1e-6)
+        assert max(parts["superposition_mismatch"].values()) < 1e-3
+    else:
+        assert "nonlinear_deviation" not in results   # the diagnosis runs only on failure
     for check in results["checks"]:
         assert set(check) >= {"name", "value", "limit", "passed", "unit", "description"}
         assert isinstance(check["passed"], bool) and isinstance(check["value"], float)
