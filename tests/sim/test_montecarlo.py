@@ -34,8 +34,8 @@ def test_batched_runs_equal_the_single_run_simulator(loop, setup):
     single = simulate_linear(loop, scenario)
     # same noise samples through the batched path: the rng draws (runs, channel, nt) standard normals
     class Replay:
-        def standard_normal(self, shape):
-            out = np.zeros(shape)
+        def standard_normal(self, *, out):
+            out[...] = 0.0
             out[0, :3] = (scenario.noise_inputs() / np.array(noise.std)).T
             return out
     r, u = mc.runs(1, Replay(), elevator_fault=step(1.0, 2.0))

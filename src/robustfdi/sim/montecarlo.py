@@ -34,7 +34,7 @@ from robustfdi.fdi.decision import DecisionLogic
 from robustfdi.fdi.sequential import first_alarms, per_run_probability, threshold_for_rate
 from robustfdi.robust.norms import freqresp
 from robustfdi.sim.closed_loop import AIRFRAME_OUTPUTS, LoopComponents, controller_side
-from robustfdi.sim.lti import simulate_batch
+from robustfdi.sim.lti import BlockRecursion
 from robustfdi.sim.scenarios import PiecewiseConstant, zero_signal
 
 __all__ = ["LOOP_INPUTS", "fdi_loop", "uncertainty_maps", "FdiMonteCarlo", "FaultCase", "FaultStatistics",
@@ -42,6 +42,9 @@ __all__ = ["LOOP_INPUTS", "fdi_loop", "uncertainty_maps", "FdiMonteCarlo", "Faul
 
 LOOP_INPUTS = ("r", "f_elevator", "f_q", "n_alpha", "n_q", "n_an", "w_gust", "d")
 RANDOM_INPUTS = ("n_alpha", "n_q", "n_an", "w_gust")
+#: Runs simulated at a time: their noise (4 x nt samples each) and block state stay in cache
+#: (256 was the fastest of 64-1024 on the study's loop, benchmarks/bench_montecarlo.py).
+RUN_CHUNK = 256
 
 
 def _named(sys, inputs, outputs, name):
@@ -134,25 +137,56 @@ class FdiMonteCarlo:
 
     def runs(self, n_runs: int, rng, *, elevator_fault: PiecewiseConstant = zero_signal(),
              q_fault: PiecewiseConstant = zero_signal(), command: PiecewiseConstant | None = None,
-             system: ct.StateSpace | None = None):
-        """Raw residuals (runs, m, nt) and commands u (runs, nt) of ``n_runs`` noisy runs."""
+             system: ct.StateSpace | None = None, chunk_runs: int = RUN_CHUNK):
+        """Raw residuals (runs, m, nt) and commands u (runs, nt) of ``n_runs`` noisy runs
+        of one scenario (the setup's command unless ``command`` is given), see
+        :meth:`scenario_runs`."""
+        command = self.command if command is None else command
+        return self._noisy_runs([(command, elevator_fault, q_fault)], np.zeros(n_runs, dtype=int), rng,
+                                system, chunk_runs)
+
+    def scenario_runs(self, scenarios, rng, *, system: ct.StateSpace | None = None,
+                      chunk_runs: int = RUN_CHUNK):
+        """One noisy run per scenario ``(command, elevator_fault, q_fault)`` (PiecewiseConstant
+        each), in one batch: raw residuals (runs, m, nt) and commands u (runs, nt).
+
+        The result equals ``runs(1, rng, ...)`` called once per scenario in order (same
+        noise draws).  The noise of run i is ``rng.standard_normal((4, nt))`` scaled by
+        ``(noise_std, gust_std)``, drawn run after run, ``chunk_runs`` runs at a time
+        (the stream, hence the result, does not depend on ``chunk_runs``).  The
+        deterministic response of each distinct scenario is simulated once and added
+        (linearity); all runs go through :func:`robustfdi.sim.lti.simulate_batch`'s
+        block method.
+        """
+        scenarios = [tuple(s) for s in scenarios]
+        distinct = list(dict.fromkeys(scenarios))
+        which = np.array([distinct.index(s) for s in scenarios], dtype=int)
+        return self._noisy_runs(distinct, which, rng, system, chunk_runs)
+
+    def _noisy_runs(self, scenarios, which, rng, system, chunk_runs):
+        """Runs ``k`` of scenario ``scenarios[which[k]]``: residuals and u (module docstring)."""
         system = self.system if system is None else system
+        if int(chunk_runs) < 1:
+            raise InputError(f"chunk_runs must be >= 1, got {chunk_runs}")
         t = self.time
         labels = list(system.input_labels)
-        command = self.command if command is None else command
-        u_det = np.zeros((len(labels), t.size))
-        u_det[labels.index("r")] = command(t)
-        u_det[labels.index("f_elevator")] = elevator_fault(t)
-        u_det[labels.index("f_q")] = q_fault(t)
-        base = simulate_batch(system, self.dt, u_det, method="fft")     # impulse responses are memoized
-        random_idx = [labels.index(name) for name in RANDOM_INPUTS]
-        random_sys = ct.ss(system.A, system.B[:, random_idx], system.C, system.D[:, random_idx])
-        std = np.array([*self.noise_std, self.gust_std])
-        noise = rng.standard_normal((n_runs, len(RANDOM_INPUTS), t.size)) * std[None, :, None]
-        m = system.noutputs - 2                              # residuals, then u, v: v is not needed
-        y = simulate_batch(random_sys, self.dt, noise, foh_inputs=range(len(RANDOM_INPUTS)),
-                           outputs=range(m + 1), method="fft") + base[None, :m + 1]
-        return y[:, :m], y[:, m]
+        deterministic = [labels.index(name) for name in ("r", "f_elevator", "f_q")]
+        random = [labels.index(name) for name in RANDOM_INPUTS]
+        wanted = range(system.noutputs - 1)                  # residuals, then u, v: v is not needed
+        u_det = np.stack([[signal(t) for signal in scenario] for scenario in scenarios])
+        base = BlockRecursion(system, self.dt, inputs=deterministic, outputs=wanted, foh_inputs=random).run(u_det)
+        noisy = BlockRecursion(system, self.dt, inputs=random, outputs=wanted, foh_inputs=random,
+                               input_scale=[*self.noise_std, self.gust_std])
+        y = np.empty((which.size, len(wanted), t.size))
+        chunk = int(chunk_runs)
+        samples = np.empty((min(chunk, which.size), len(RANDOM_INPUTS), t.size))
+        for start in range(0, which.size, chunk):
+            part = slice(start, min(start + chunk, which.size))
+            unit = samples[:part.stop - part.start]
+            rng.standard_normal(out=unit)
+            y[part] = base[0] if len(scenarios) == 1 else base[which[part]]
+            noisy.run(unit, out=y[part], accumulate=True)
+        return y[:, :-1], y[:, -1]
 
 
 def calibrate(setup: FdiMonteCarlo, logic: DecisionLogic, *, n_runs: int, alarms_per_hour: float | None = None,
