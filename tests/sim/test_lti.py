@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from robustfdi.errors import InputError, SimulationError
-from robustfdi.sim.lti import simulate_batch
+from robustfdi.sim.lti import BlockRecursion, simulate_batch
 
 
 def test_zoh_step_and_foh_ramp_match_closed_forms():
@@ -29,21 +29,57 @@ def test_foh_with_nonzero_first_sample_and_feedthrough():
     np.testing.assert_allclose(y, t + 0.5 * (1 + t), atol=1e-13)
 
 
+def _stable_random_system(seed, n, ny, nu):
+    """Random (A, B, C, D) with A shifted so that its eigenvalues have real parts <= -0.2."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n)) * 3.0
+    A -= (np.max(np.linalg.eigvals(A).real) + 0.2) * np.eye(n)
+    return ct.ss(A, rng.standard_normal((n, nu)), rng.standard_normal((ny, n)), rng.standard_normal((ny, nu)))
+
+
 @pytest.mark.parametrize("foh", [(), (0, 2)])
-def test_fft_and_step_methods_agree_on_random_systems(foh):
+def test_block_step_and_fft_methods_agree_on_random_systems(foh):
     rng = np.random.default_rng(3)
-    sys = ct.rss(12, 2, 3, strictly_proper=False)
-    shift = np.max(np.linalg.eigvals(sys.A).real) + 0.2
-    sys = ct.ss(sys.A - shift * np.eye(12), sys.B, sys.C, sys.D)
-    u = rng.standard_normal((7, 3, 600))
+    sys = _stable_random_system(3, 12, 2, 3)
+    u = rng.standard_normal((7, 3, 601))                 # 601 samples: not a multiple of the blocks below
     x0 = rng.standard_normal(12)
     a = simulate_batch(sys, 0.01, u, foh_inputs=foh, method="step", x0=x0)
-    b = simulate_batch(sys, 0.01, u, foh_inputs=foh, method="fft", x0=x0)
-    assert np.abs(a - b).max() <= 1e-11 * np.abs(a).max()
-    # batched equals one run at a time
-    np.testing.assert_allclose(simulate_batch(sys, 0.01, u[3], foh_inputs=foh, x0=x0), a[3], atol=1e-12)
+    scale = np.abs(a).max()
+    assert np.abs(simulate_batch(sys, 0.01, u, foh_inputs=foh, method="fft", x0=x0) - a).max() <= 1e-11 * scale
+    for block_steps in (1, 5, 16, 700):                  # 700 > nt: one short block
+        b = simulate_batch(sys, 0.01, u, foh_inputs=foh, method="block", x0=x0, block_steps=block_steps)
+        assert np.abs(b - a).max() <= 1e-12 * scale, block_steps
+    # batched equals one run at a time; chunks of runs do not change the result
+    np.testing.assert_allclose(simulate_batch(sys, 0.01, u[3], foh_inputs=foh, x0=x0), a[3], atol=1e-12 * scale)
+    np.testing.assert_allclose(simulate_batch(sys, 0.01, u, foh_inputs=foh, x0=x0, chunk_runs=2), a,
+                               atol=1e-12 * scale)
     np.testing.assert_allclose(simulate_batch(sys, 0.01, u, foh_inputs=foh, outputs=[1], method="fft")[:, 0],
                                simulate_batch(sys, 0.01, u, foh_inputs=foh, method="step")[:, 1], atol=1e-11)
+
+
+def test_input_subsets_scales_and_accumulation_equal_the_full_simulation():
+    rng = np.random.default_rng(8)
+    sys = _stable_random_system(8, 9, 3, 4)
+    u = rng.standard_normal((5, 4, 333))
+    full = simulate_batch(sys, 0.02, u, foh_inputs=(1, 3), outputs=[2, 0], method="step")
+    scale = np.abs(full).max()
+    # inputs 1 and 3 only, as unit samples scaled inside the matrices, added onto the response to 0 and 2
+    recursion = BlockRecursion(sys, 0.02, inputs=[3, 1], outputs=[2, 0], foh_inputs=(1, 3), input_scale=[2.0, 0.5])
+    y = simulate_batch(sys, 0.02, u[:, [0, 2]], inputs=[0, 2], foh_inputs=(1, 3), outputs=[2, 0])
+    recursion.run(u[:, [3, 1]] / [[2.0], [0.5]], out=y, accumulate=True)
+    assert np.abs(y - full).max() <= 1e-12 * scale
+    x0 = rng.standard_normal((5, 9))
+    with_state = simulate_batch(sys, 0.02, u, foh_inputs=(1, 3), x0=x0, method="step")
+    np.testing.assert_allclose(BlockRecursion(sys, 0.02, foh_inputs=(1, 3)).run(u, x0=x0), with_state,
+                               atol=1e-12 * np.abs(with_state).max())
+
+
+def test_static_system_is_its_feedthrough():
+    sys = ct.ss([], [], [], [[2.0, 1.0]])
+    u = np.random.default_rng(0).standard_normal((3, 2, 50))
+    for method in ("block", "step", "fft"):
+        np.testing.assert_allclose(simulate_batch(sys, 0.1, u, method=method, foh_inputs=(1,))[:, 0],
+                                   2 * u[:, 0] + u[:, 1], rtol=1e-14, atol=1e-14)
 
 
 def test_bad_input_is_named():
@@ -59,3 +95,15 @@ def test_bad_input_is_named():
     unstable = ct.ss([[50.0]], [[1.0]], [[1.0]], [[0.0]])
     with pytest.raises(SimulationError, match="diverged"):
         simulate_batch(unstable, 1.0, np.ones((1, 400)))
+    with pytest.raises(InputError, match="inputs must index"):
+        simulate_batch(sys, 0.1, np.ones((1, 5)), inputs=[1])
+    with pytest.raises(InputError, match="input_scale"):
+        BlockRecursion(sys, 0.1, input_scale=[1.0, 2.0])
+    with pytest.raises(InputError, match="block_steps"):
+        BlockRecursion(sys, 0.1, block_steps=0)
+    with pytest.raises(InputError, match="out must be"):
+        BlockRecursion(sys, 0.1).run(np.ones((2, 1, 5)), out=np.zeros((2, 1, 4)))
+    with pytest.raises(InputError, match="non-finite"):
+        BlockRecursion(sys, 0.1).run(np.full((1, 1, 5), np.inf))
+    with pytest.raises(SimulationError, match="diverged"):
+        BlockRecursion(unstable, 1.0).run(np.ones((1, 1, 400)))

@@ -11,7 +11,7 @@ from robustfdi.fdi.decision import DecisionLogic
 from robustfdi.sim.closed_loop import LoopComponents, simulate_linear
 from robustfdi.sim.montecarlo import (FaultCase, FdiMonteCarlo, calibrate, clopper_pearson_upper, evaluate,
                                       fdi_loop)
-from robustfdi.sim.scenarios import Scenario, SensorNoise, step
+from robustfdi.sim.scenarios import Scenario, SensorNoise, step, zero_signal
 
 W_DIST = ct.ss(ct.tf([0.975, 0.25], [1.0, 0.88, 0.19]))
 W_R = ct.ss(ct.tf([2.0, 4.0], [1.0, 20.0]))
@@ -39,8 +39,33 @@ def test_batched_runs_equal_the_single_run_simulator(loop, setup):
             out[0, :3] = (scenario.noise_inputs() / np.array(noise.std)).T
             return out
     r, u = mc.runs(1, Replay(), elevator_fault=step(1.0, 2.0))
-    np.testing.assert_allclose(u[0], single["u"], atol=1e-10)
-    np.testing.assert_allclose(r[0, 1], single["residual_r_yq"], atol=1e-10)
+    np.testing.assert_allclose(u[0], single["u"], rtol=0, atol=1e-12 * np.abs(single["u"]).max())
+    np.testing.assert_allclose(r[0, 1], single["residual_r_yq"], rtol=0,
+                               atol=1e-12 * np.abs(single["residual_r_yq"]).max())
+
+
+def test_seeded_runs_do_not_depend_on_the_chunk_size(setup):
+    _, mc = setup
+    r, u = mc.runs(9, np.random.default_rng(5), elevator_fault=step(0.5, 3.0))
+    scale = np.abs(r).max()
+    for chunk in (1, 4, 100):
+        r_c, u_c = mc.runs(9, np.random.default_rng(5), elevator_fault=step(0.5, 3.0), chunk_runs=chunk)
+        assert np.abs(r_c - r).max() <= 1e-13 * scale and np.abs(u_c - u).max() <= 1e-13 * np.abs(u).max()
+    # the noise of run k is the k-th draw: a shorter campaign is a prefix
+    r_2, _ = mc.runs(2, np.random.default_rng(5), elevator_fault=step(0.5, 3.0))
+    assert np.abs(r_2 - r[:2]).max() <= 1e-13 * scale
+
+
+def test_scenario_batch_equals_one_call_per_scenario(setup):
+    _, mc = setup
+    scenarios = [(step(1.0, 1.0), zero_signal(), zero_signal()), (zero_signal(), step(1.0, 2.0), zero_signal()),
+                 (step(1.0, 1.0), zero_signal(), zero_signal()), (zero_signal(), zero_signal(), step(0.2, 4.0))]
+    r, u = mc.scenario_runs(scenarios, np.random.default_rng(2))
+    rng = np.random.default_rng(2)
+    for k, (command, elevator, q) in enumerate(scenarios):
+        r_k, u_k = mc.runs(1, rng, command=command, elevator_fault=elevator, q_fault=q)
+        np.testing.assert_allclose(r[k], r_k[0], rtol=0, atol=1e-13 * np.abs(r_k).max())
+        np.testing.assert_allclose(u[k], u_k[0], rtol=0, atol=1e-13 * np.abs(u_k).max())
 
 
 def test_false_alarm_rate_matches_its_target_within_binomial_bounds(setup):
@@ -81,5 +106,7 @@ def test_bad_campaign_input_is_named(setup):
         calibrate(mc, logic, alarms_per_hour=0.5, probability=0.01, n_runs=100)
     with pytest.raises(InputError, match=r"probability must be in \(0, 1\).*1.2"):
         calibrate(mc, logic, probability=1.2, n_runs=100)
+    with pytest.raises(InputError, match="chunk_runs"):
+        mc.runs(3, np.random.default_rng(0), chunk_runs=0)
     with pytest.raises(InsufficientRunsError, match="30 fault-free runs"):
         calibrate(mc, logic, alarms_per_hour=0.01, n_runs=30)

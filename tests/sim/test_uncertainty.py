@@ -12,8 +12,9 @@ from robustfdi.fdi.detection_filter import pitch_axis_filters
 from robustfdi.fdi.guaranteed import DeltaBound
 from robustfdi.robust.norms import freqresp, hinf_norm
 from robustfdi.sim.closed_loop import LoopComponents
+from robustfdi.sim.lti import simulate_batch
 from robustfdi.sim.montecarlo import FaultCase, FdiMonteCarlo, calibrate, fdi_loop, uncertainty_maps
-from robustfdi.sim.scenarios import doublet, step
+from robustfdi.sim.scenarios import doublet, step, zero_signal
 from robustfdi.sim.uncertainty import (check_delta, delta_campaign, guaranteed_fault_size, random_delta,
                                        uncertain_loop, uncertainty_gain, worst_case_delta)
 
@@ -83,6 +84,36 @@ def test_constant_delta_closes_the_loop_algebraically(campaign):
     closed = uncertain_loop(setup.system, ct.ss([], [], [], [[0.7]]))
     np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(closed.A)),
                                np.sort_complex(np.linalg.eigvals(expected)), rtol=1e-8, atol=1e-10)
+
+
+def test_batched_delta_runs_equal_a_per_run_simulation_of_the_interconnected_loop(campaign):
+    """A fault run and a command run under a random Delta: the batch (uncertain_loop, block
+    method, deterministic part added) against one step-by-step run of each on the loop that
+    control.interconnect closes around Delta, with the same noise samples."""
+    setup, _ = campaign
+    draws = np.random.default_rng(12)
+    delta = random_delta(draws)
+    while delta.nstates == 0:                           # a dynamic Delta
+        delta = random_delta(draws)
+    named_delta = ct.ss(delta.A, delta.B, delta.C, delta.D, inputs=["v"], outputs=["d"], name="Delta")
+    system = ct.ss(setup.system.A, setup.system.B, setup.system.C, setup.system.D, name="loop",
+                   inputs=list(setup.system.input_labels), outputs=list(setup.system.output_labels))
+    labels = [name for name in setup.system.input_labels if name != "d"]
+    outputs = list(setup.system.output_labels)
+    reference_loop = ct.interconnect([system, named_delta], inplist=labels, outlist=outputs, inputs=labels,
+                                     outputs=outputs, check_unused=False)
+    scenarios = [(setup.command, step(1.0, 6.0), zero_signal()), (doublet(5.0, 1.0, 3.0, 5.0), zero_signal(),
+                                                                  zero_signal())]
+    r, u = setup.scenario_runs(scenarios, np.random.default_rng(9), system=uncertain_loop(setup.system, delta))
+    rng = np.random.default_rng(9)
+    t = setup.time
+    std = np.array([*setup.noise_std, setup.gust_std])[:, None]
+    for k, scenario in enumerate(scenarios):
+        noise = rng.standard_normal((4, t.size)) * std
+        inputs = np.vstack([[signal(t) for signal in scenario], noise])
+        y = simulate_batch(reference_loop, DT, inputs, foh_inputs=range(3, 7), method="step")
+        np.testing.assert_allclose(r[k], y[:2], rtol=0, atol=1e-12 * np.abs(y[:2]).max())
+        np.testing.assert_allclose(u[k], y[2], rtol=0, atol=1e-12 * np.abs(y[2]).max())
 
 
 def test_no_admissible_delta_raises_an_alarm_and_faults_are_still_found(campaign):

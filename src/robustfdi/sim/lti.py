@@ -180,18 +180,19 @@ class BlockRecursion:
         elif out.shape != shape or out.dtype != float:
             raise InputError(f"out must be a float array of shape {shape}, got {out.shape} ({out.dtype})")
         n, ny, L, M = self.n, self.noutputs, self.block_steps, self.M
-        state_and_inputs = np.empty((runs, n + nu * L))
-        state_and_inputs[:, :n] = -u[:, :, 0] @ self.G1.T                      # z_0 = x_0 - G1 u_0
         if x0 is not None:
             x0 = np.asarray(x0, dtype=float)
             if x0.shape not in ((n,), (runs, n)):
                 raise InputError(f"x0 must have shape ({n},) or ({runs}, {n}), got {x0.shape}")
-            state_and_inputs[:, :n] += x0
+        state_and_inputs = np.empty((runs, n + nu * L))
         block_inputs = state_and_inputs[:, n:].reshape(runs, nu, L)
         product = np.empty((runs, ny * L + n))
         block_outputs = product[:, :ny * L].reshape(runs, ny, L)
         full = nt // L
-        with np.errstate(over="ignore", invalid="ignore"):      # divergence is reported below
+        with np.errstate(over="ignore", invalid="ignore"):      # divergence and bad input are reported below
+            state_and_inputs[:, :n] = -u[:, :, 0] @ self.G1.T                  # z_0 = x_0 - G1 u_0
+            if x0 is not None:
+                state_and_inputs[:, :n] += x0
             for j in range(full):
                 samples = slice(j * L, (j + 1) * L)
                 block_inputs[...] = u[:, :, samples]

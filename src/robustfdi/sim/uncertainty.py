@@ -171,15 +171,20 @@ def delta_campaign(setup: FdiMonteCarlo, logic: DecisionLogic, *, n_deltas: int,
         if np.max(np.linalg.eigvals(np.asarray(loop.A)).real) >= -stability_margin:
             unstable += 1
             continue
-        for command in commands.values():
-            r, u = setup.runs(1, rng, command=command, system=loop)
-            index, _ = logic.decide(r, u)
-            false_alarms += int(index[0] >= 0)
-            runs += 1
-        for case in faults:
-            r, u = setup.runs(1, rng, elevator_fault=case.elevator_fault, q_fault=case.q_fault, system=loop)
-            g = logic.statistic(r, u)
-            index, decided = first_alarms(g, logic.thresholds, int(round(case.onset / setup.dt)))
+        # one batch per Delta, the runs in the order (and with the noise draws) of one call each
+        scenarios = [(command, zero_signal(), zero_signal()) for command in commands.values()]
+        scenarios += [(setup.command, case.elevator_fault, case.q_fault) for case in faults]
+        if not scenarios:
+            continue
+        r, u = setup.scenario_runs(scenarios, rng, system=loop)
+        quiet = len(commands)
+        if quiet:
+            index, _ = logic.decide(r[:quiet], u[:quiet])
+            false_alarms += int(np.sum(index >= 0))
+            runs += quiet
+        g = logic.statistic(r[quiet:], u[quiet:]) if faults else None
+        for k, case in enumerate(faults):
+            index, decided = first_alarms(g[k:k + 1], logic.thresholds, int(round(case.onset / setup.dt)))
             entry = hits[case.name]
             entry[0] += int(index[0] >= 0)
             entry[1] += int(index[0] >= 0 and decided[0] == case.residual)
