@@ -162,11 +162,18 @@ class DeltaBound:
         n = self.phi.shape[0]
         # x_{k+1} = phi x_k + gamma u_k as n scalar transfer functions run by lfilter
         num, den = ss2tf(self.phi, self.gamma, np.eye(n), np.zeros((n, 1)))
-        states = np.stack([lfilter(num[i], den, u, axis=1) for i in range(n)], axis=2)   # (runs, nt, n)
-        s = np.concatenate([states, u[:, :, None]], axis=2).transpose(1, 0, 2)   # (nt, runs, n + 1)
-        increments = np.einsum("kri,ij,krj->rk", s, self.energy_form, s)
+        s = [lfilter(num[i], den, u, axis=1) for i in range(n)] + [u]          # x_1 .. x_n, u: (runs, nt) each
+        # s' Q s = sum_i s_i (Q_ii s_i + 2 sum_{j>i} Q_ij s_j), term by term on whole histories (no 3-operand einsum)
+        Q = self.energy_form
+        increments, weighted = np.zeros(u.shape), np.empty(u.shape)
+        for i in range(n + 1):
+            np.multiply(s[i], Q[i, i], out=weighted)
+            for j in range(i + 1, n + 1):
+                weighted += (2.0 * Q[i, j]) * s[j]
+            weighted *= s[i]
+            increments += weighted
         energy = np.zeros(u.shape)
-        energy[:, 1:] = np.cumsum(increments[:, :-1], axis=1)
+        np.cumsum(increments[:, :-1], axis=1, out=energy[:, 1:])
         return energy[0] if single else energy
 
     def bound(self, u) -> np.ndarray:
