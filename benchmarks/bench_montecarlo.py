@@ -3,11 +3,16 @@
     PYTHONPATH=src python3 benchmarks/bench_montecarlo.py [--design DIR] [--runs N] [--deltas N]
                                                           [--variant noise_optimal|augmented|four_state] [--quick]
 
-1. Throughput: N noisy 40-s runs of the full linear loop (airframe with gust, actuator,
-   sensors, controller, filter) as one batched simulation (``FdiMonteCarlo.runs``:
-   ``sim.lti.simulate_batch``) against a Python loop of today's per-run simulation
-   (``sim.closed_loop.simulate_linear`` on the same loop, timed on a subset and scaled),
-   in this process; best of 3.  Prints runs per second and the ratio.
+1. Throughput (issue 9 item 6): N noisy 40-s runs of the full linear loop (airframe with
+   gust, actuator, sensors, controller, filter) as one batched simulation
+   (``FdiMonteCarlo.runs``: noise drawn per chunk of runs, ``sim.lti.BlockRecursion``)
+   against a Python loop of today's per-run simulation (``sim.closed_loop.simulate_linear``
+   on the same loop, timed on a subset and scaled) and against the release's batched FFT
+   method (``simulate_batch(method="fft")``, same noise), in this process.  CPU time
+   (``time.process_time``, OpenBLAS on one thread), best of 3: runs per second per core,
+   CPU time per run, the ratios, the time per stage (noise draws, simulation, decision
+   statistic) and the agreement of the batch with ``simulate_linear`` on the same noise
+   samples (a fault-free and a fault run, no gust: ``simulate_linear``'s loop has none).
 2. Item 2: thresholds from ``--calibration-runs`` fault-free runs for ``--rate`` false
    alarms per flight hour (defaults 10000 and 0.01), then
    false alarms, detection, isolation and delays of the paper's faults on N fresh runs,
@@ -16,6 +21,7 @@
    pilot's doublet and a 5 deg/s doublet; faults under Delta) and the guaranteed fault
    sizes.
 
+``--quick``: the throughput part only, at 200 runs unless ``--runs`` is given.
 ``--design DIR``: a ``robustfdi design`` output directory whose controller.json is used
 (the D-K controller); without it an H-infinity controller is designed here.
 """
@@ -26,13 +32,16 @@ import os
 import sys
 import time
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")      # per-core numbers: before numpy loads OpenBLAS
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
 from _pitch_loop import pitch_loop  # noqa: E402
 
 from robustfdi.sim.closed_loop import closed_loop, simulate_linear  # noqa: E402
-from robustfdi.sim.montecarlo import FdiMonteCarlo, calibrate, evaluate, fdi_loop  # noqa: E402
+from robustfdi.sim.lti import simulate_batch  # noqa: E402
+from robustfdi.sim.montecarlo import RANDOM_INPUTS, FdiMonteCarlo, calibrate, evaluate, fdi_loop  # noqa: E402
 from robustfdi.sim.scenarios import Scenario, SensorNoise, doublet, step  # noqa: E402
 from robustfdi.sim.uncertainty import (delta_campaign, guaranteed_fault_size,  # noqa: E402
                                        uncertainty_gain)
@@ -41,30 +50,89 @@ from robustfdi.study.evaluation import noise_std  # noqa: E402
 
 
 def best_of(fn, repeats=3):
+    """Smallest CPU time (s) of ``repeats`` calls of ``fn``."""
     times = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = time.process_time()
         fn()
-        times.append(time.perf_counter() - start)
+        times.append(time.process_time() - start)
     return min(times)
 
 
-def throughput(components, setup, runs):
+class Replay:
+    """An rng whose normal draws are given samples (the batch's ``standard_normal(out=)``)."""
+
+    def __init__(self, samples):
+        self.samples = samples
+
+    def standard_normal(self, *, out):
+        out[...] = self.samples[:out.shape[0]]
+        self.samples = self.samples[out.shape[0]:]
+        return out
+
+
+def agreement(components, setup, system):
+    """Largest |batch - simulate_linear| / max |simulate_linear| over the residuals and u, for a
+    fault-free and an elevator-fault run with the same sensor noise samples (gust off)."""
+    quiet_gust = FdiMonteCarlo(setup.system, setup.t_final, setup.dt, setup.noise_std, 0.0, setup.command)
+    worst = 0.0
+    for seed, fault in ((11, None), (12, step(1.0, 20.0))):
+        scenario = Scenario("a", setup.t_final, setup.dt, command=setup.command,
+                            noise=SensorNoise(setup.noise_std, setup.dt, seed),
+                            **({} if fault is None else {"elevator_fault": fault}))
+        single = simulate_linear(components, scenario, system)
+        unit = np.zeros((1, len(RANDOM_INPUTS), setup.time.size))
+        unit[0, :3] = (scenario.noise_inputs() / np.asarray(setup.noise_std)).T
+        r, u = quiet_gust.runs(1, Replay(unit), **({} if fault is None else {"elevator_fault": fault}))
+        names = [*(f"residual_{n}" for n in components.residual_names), "u"]
+        for got, name in zip([*r[0], u[0]], names):
+            worst = max(worst, float(np.max(np.abs(got - single[name])) / np.max(np.abs(single[name]))))
+    return worst
+
+
+def fft_runs(setup, runs, rng):
+    """The release's batched path: the same noise through ``simulate_batch(method="fft")``."""
+    labels = list(setup.system.input_labels)
+    random = [labels.index(name) for name in RANDOM_INPUTS]
+    noise = rng.standard_normal((runs, len(random), setup.time.size)) * np.array([*setup.noise_std, setup.gust_std])[
+        None, :, None]
+    return simulate_batch(setup.system, setup.dt, noise, inputs=random, foh_inputs=random,
+                          outputs=range(setup.system.noutputs - 1), method="fft")
+
+
+def throughput(components, setup, logic, runs):
     rng = np.random.default_rng(0)
+    unit = np.empty((runs, len(RANDOM_INPUTS), setup.time.size))
+    draws = best_of(lambda: rng.standard_normal(out=unit))
     batched = best_of(lambda: setup.runs(runs, rng))
+    fft = best_of(lambda: fft_runs(setup, runs, rng))
+    r, u = setup.runs(runs, rng)
+    statistic = best_of(lambda: logic.statistic(r, u))
     system = closed_loop(components)
     loop_runs = max(5, runs // 50)
     scenarios = [Scenario("n", setup.t_final, setup.dt, command=setup.command,
                           noise=SensorNoise(setup.noise_std, setup.dt, seed)) for seed in range(loop_runs)]
     looped = best_of(lambda: [simulate_linear(components, s, system) for s in scenarios]) * runs / loop_runs
-    print(f"throughput ({runs} runs of {setup.t_final:g} s, dt {setup.dt:g}, {setup.system.nstates} states; "
+    worst = agreement(components, setup, system)
+    per_run = lambda seconds: seconds / runs * 1e3  # noqa: E731
+    print(f"throughput ({runs} runs of {setup.t_final:g} s, dt {setup.dt:g} ({setup.time.size} samples), "
+          f"{setup.system.nstates} states, 4 noise inputs; CPU time, one BLAS thread, best of 3; "
           f"machine shared and loaded: ratios are the measure)")
-    print(f"  batched  {batched:8.3f} s  {runs / batched:9.0f} runs/s")
-    print(f"  loop     {looped:8.3f} s  {runs / looped:9.0f} runs/s  (simulate_linear per run, "
-          f"{loop_runs} runs timed, scaled)")
-    print(f"  ratio    {looped / batched:8.1f}x")
-    return {"runs": runs, "batched_s": batched, "loop_s": looped, "ratio": looped / batched,
-            "runs_per_s": runs / batched}
+    print(f"  batched (block)   {batched:8.3f} s  {runs / batched:8.0f} runs/s/core  {per_run(batched):7.3f} ms/run")
+    print(f"    of which noise  {draws:8.3f} s  {runs / draws:8.0f} runs/s/core  {per_run(draws):7.3f} ms/run "
+          f"(rng.standard_normal of 4 x {setup.time.size} samples per run)")
+    print(f"  batched (FFT)     {fft:8.3f} s  {runs / fft:8.0f} runs/s/core  {per_run(fft):7.3f} ms/run  "
+          f"(the release's method)")
+    print(f"  per-run loop      {looped:8.3f} s  {runs / looped:8.0f} runs/s/core  {per_run(looped):7.3f} ms/run  "
+          f"(simulate_linear, {loop_runs} runs timed, scaled)")
+    print(f"  ratio             {looped / batched:8.1f}x over the per-run loop, {fft / batched:.1f}x over FFT")
+    print(f"  agreement         {worst:.1e} (max |batch - simulate_linear| / max |simulate_linear|, residuals and u, "
+          f"a fault-free and a fault run)")
+    print(f"  decision statistic {statistic:7.3f} s  {runs / statistic:8.0f} runs/s/core  {per_run(statistic):7.3f} "
+          f"ms/run  (post-filter, dead-zone bound, CUSUM: logic.statistic)")
+    return {"runs": runs, "batched_cpu_s": batched, "noise_cpu_s": draws, "fft_cpu_s": fft, "loop_cpu_s": looped,
+            "loop_runs_timed": loop_runs, "statistic_cpu_s": statistic, "runs_per_s_per_core": runs / batched,
+            "ratio_loop": looped / batched, "ratio_fft": fft / batched, "agreement": worst}
 
 
 def detection(setup, logic, cases, runs, label, *, calibration_runs, rate, calibrated=None):
@@ -90,25 +158,30 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--design", default=None)
     parser.add_argument("--variant", default=None, help="filter in the loop (default: the study's main filter)")
-    parser.add_argument("--runs", type=int, default=1000)
+    parser.add_argument("--runs", type=int, default=None, help="runs per campaign (default 1000, --quick 200)")
     parser.add_argument("--deltas", type=int, default=1000)
     parser.add_argument("--calibration-runs", type=int, default=10000)
     parser.add_argument("--rate", type=float, default=0.01, help="target false alarms per flight hour")
-    parser.add_argument("--quick", action="store_true", help="throughput only")
+    parser.add_argument("--quick", action="store_true", help="throughput only (200 runs unless --runs)")
     parser.add_argument("--skip-throughput", action="store_true")
     parser.add_argument("--skip-nominal", action="store_true", help="no run of the logic without dead zone")
     parser.add_argument("--json", default=None, help="write the numbers to this file")
     args = parser.parse_args()
+    if args.runs is None:
+        args.runs = 200 if args.quick else 1000
     plant, components, _ = pitch_loop(args.design, args.variant)
     faults = Scenario("faults", 40.0, 0.01, command=doublet(1.0, 1.0, 3.0, 5.0),
                       elevator_fault=step(1.0, 20.0), q_sensor_fault=doublet(0.2, 10.0, 17.5, 25.0))
     setup = FdiMonteCarlo(fdi_loop(components, plant.weights["W_dist"], plant.weights["W_r"]), 40.0, 0.01,
                           noise_std(plant), 1.0, faults.command)
-    record = {} if args.skip_throughput else {"throughput": throughput(components, setup, args.runs)}
+    adaptive = decision_logic(components, plant, 0.01)
+    record = {} if args.skip_throughput else {"throughput": throughput(components, setup, adaptive, args.runs)}
     if args.quick:
+        if args.json:
+            with open(args.json, "w") as handle:
+                json.dump(record, handle, indent=1, default=float)
         return
     cases = paper_fault_cases(faults)
-    adaptive = decision_logic(components, plant, 0.01)
     options = {"calibration_runs": args.calibration_runs, "rate": args.rate}
     logic, result = detection(setup, adaptive, cases, args.runs, "adaptive logic (dead zone)", **options)
     record["adaptive"] = {"logic": logic.to_dict(), "evaluation": result.to_dict()}
