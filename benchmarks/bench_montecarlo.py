@@ -21,7 +21,8 @@
    pilot's doublet and a 5 deg/s doublet; faults under Delta) and the guaranteed fault
    sizes.
 
-``--quick``: the throughput part only, at 200 runs unless ``--runs`` is given.
+``--quick``: the throughput part only, at 200 runs unless ``--runs`` is given; ``--sweep``:
+also the block recursion's speed over block lengths and runs per chunk.
 ``--design DIR``: a ``robustfdi design`` output directory whose controller.json is used
 (the D-K controller); without it an H-infinity controller is designed here.
 """
@@ -40,13 +41,17 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _pitch_loop import pitch_loop  # noqa: E402
 
 from robustfdi.sim.closed_loop import closed_loop, simulate_linear  # noqa: E402
-from robustfdi.sim.lti import simulate_batch  # noqa: E402
+from robustfdi.sim.lti import BlockRecursion, simulate_batch  # noqa: E402
 from robustfdi.sim.montecarlo import RANDOM_INPUTS, FdiMonteCarlo, calibrate, evaluate, fdi_loop  # noqa: E402
 from robustfdi.sim.scenarios import Scenario, SensorNoise, doublet, step  # noqa: E402
 from robustfdi.sim.uncertainty import (delta_campaign, guaranteed_fault_size,  # noqa: E402
                                        uncertainty_gain)
 from robustfdi.study.fdi_statistics import DRIFT_SIGMAS, decision_logic, paper_fault_cases  # noqa: E402
 from robustfdi.study.evaluation import noise_std  # noqa: E402
+
+
+#: Largest relative difference between the batch and the per-run simulation accepted as "the same result".
+AGREEMENT_TOL = 1e-10
 
 
 def best_of(fn, repeats=3):
@@ -126,28 +131,52 @@ def throughput(components, setup, logic, runs):
     print(f"  per-run loop      {looped:8.3f} s  {runs / looped:8.0f} runs/s/core  {per_run(looped):7.3f} ms/run  "
           f"(simulate_linear, {loop_runs} runs timed, scaled)")
     print(f"  ratio             {looped / batched:8.1f}x over the per-run loop, {fft / batched:.1f}x over FFT")
+    verdict = "ok" if worst <= AGREEMENT_TOL else "FAILED"
     print(f"  agreement         {worst:.1e} (max |batch - simulate_linear| / max |simulate_linear|, residuals and u, "
-          f"a fault-free and a fault run)")
+          f"a fault-free and a fault run; <= {AGREEMENT_TOL:g}: {verdict})")
     print(f"  decision statistic {statistic:7.3f} s  {runs / statistic:8.0f} runs/s/core  {per_run(statistic):7.3f} "
           f"ms/run  (post-filter, dead-zone bound, CUSUM: logic.statistic)")
     return {"runs": runs, "batched_cpu_s": batched, "noise_cpu_s": draws, "fft_cpu_s": fft, "loop_cpu_s": looped,
             "loop_runs_timed": loop_runs, "statistic_cpu_s": statistic, "runs_per_s_per_core": runs / batched,
-            "ratio_loop": looped / batched, "ratio_fft": fft / batched, "agreement": worst}
+            "ratio_loop": looped / batched, "ratio_fft": fft / batched, "agreement": worst,
+            "agreement_ok": worst <= AGREEMENT_TOL}
+
+
+def sweep(setup, runs):
+    """Runs/s of the noise part alone (BlockRecursion.run) over block lengths and chunk sizes."""
+    labels = list(setup.system.input_labels)
+    random = [labels.index(name) for name in RANDOM_INPUTS]
+    unit = np.random.default_rng(0).standard_normal((runs, len(random), setup.time.size))
+    out = np.empty((runs, setup.system.noutputs - 1, setup.time.size))
+    print(f"block recursion of the noise part, runs/s/core (CPU time, best of 3, {runs} runs; rows: block_steps, "
+          f"columns: runs per chunk)")
+    chunks = (64, 128, 256, 512)
+    print("  L \\ chunk " + "".join(f"{c:>8d}" for c in chunks))
+    for block_steps in (8, 12, 16, 24, 32):
+        recursion = BlockRecursion(setup.system, setup.dt, inputs=random, outputs=range(out.shape[1]),
+                                   foh_inputs=random, block_steps=block_steps)
+        rates = []
+        for chunk in chunks:
+            def simulate():
+                for start in range(0, runs, chunk):
+                    recursion.run(unit[start:start + chunk], out=out[start:start + chunk])
+            rates.append(runs / best_of(simulate))
+        print(f"  {block_steps:9d} " + "".join(f"{rate:8.0f}" for rate in rates))
 
 
 def detection(setup, logic, cases, runs, label, *, calibration_runs, rate, calibrated=None):
     """Calibrate ``logic`` (unless ``calibrated`` is given) and evaluate it on ``runs`` fresh runs."""
-    start = time.perf_counter()
+    start = time.process_time()
     if calibrated is None:
         calibrated = calibrate(setup, logic, alarms_per_hour=rate, n_runs=calibration_runs, seed=0,
                                drift_sigmas=DRIFT_SIGMAS)
     result = evaluate(setup, calibrated, cases, n_runs=runs, seed=1)
-    seconds = time.perf_counter() - start
+    seconds = time.process_time() - start
     print(f"{label}: drifts {np.round(calibrated.drift, 4).tolist()}, thresholds "
           f"{np.round(calibrated.thresholds, 4).tolist()} from {calibration_runs} runs for {rate:g}/h "
           f"({[e['method'] for e in calibrated.calibration['estimates']]}); {result.false_alarms} false alarms "
           f"in {runs} fault-free runs (95 % upper bound {result.false_alarm_upper_per_hour:.3f} per hour); "
-          f"{seconds:.1f} s")
+          f"{seconds:.1f} s CPU")
     for f in result.faults:
         print(f"  {f.name:9s} detected {f.detection_rate:.4f}, isolated {f.isolation_rate:.4f}, "
               f"median delay {f.median_delay:.2f} s, max {f.max_delay:.2f} s, early {f.early_alarm_rate:.4f}")
@@ -164,6 +193,7 @@ def main():
     parser.add_argument("--rate", type=float, default=0.01, help="target false alarms per flight hour")
     parser.add_argument("--quick", action="store_true", help="throughput only (200 runs unless --runs)")
     parser.add_argument("--skip-throughput", action="store_true")
+    parser.add_argument("--sweep", action="store_true", help="also time block lengths x chunk sizes")
     parser.add_argument("--skip-nominal", action="store_true", help="no run of the logic without dead zone")
     parser.add_argument("--json", default=None, help="write the numbers to this file")
     args = parser.parse_args()
@@ -176,6 +206,8 @@ def main():
                           noise_std(plant), 1.0, faults.command)
     adaptive = decision_logic(components, plant, 0.01)
     record = {} if args.skip_throughput else {"throughput": throughput(components, setup, adaptive, args.runs)}
+    if args.sweep:
+        sweep(setup, args.runs)
     if args.quick:
         if args.json:
             with open(args.json, "w") as handle:
@@ -194,7 +226,7 @@ def main():
         record["nominal"] = nominal.to_dict()
     gain, w0 = uncertainty_gain(setup.system)
     print(f"||T_vd||_inf = {gain:.4f} at {w0:.3f} rad/s (small gain: robustly stable for every Delta)")
-    start = time.perf_counter()
+    start = time.process_time()
     commands = {"pilot 1 deg/s doublet": doublet(1.0, 1.0, 3.0, 5.0),
                 "5 deg/s doublet": doublet(5.0, 1.0, 3.0, 5.0)}
     totals = {"deltas": 0, "runs": 0, "false_alarms": 0, "unstable": 0}
@@ -212,10 +244,10 @@ def main():
             hits[name][1] += entry["isolation_rate"] * detected if detected else 0.0
             hits[name][2] += entry["runs"]
         print(f"  ... {totals['deltas']} Delta: {totals['false_alarms']} false alarms in {totals['runs']} runs "
-              f"({time.perf_counter() - start:.0f} s)", flush=True)
+              f"({time.process_time() - start:.0f} s CPU)", flush=True)
     print(f"Delta campaign: {totals['deltas']} Delta ({args.deltas} random + mu worst case) x {len(commands)} "
           f"manoeuvres: {totals['false_alarms']} false alarms in {totals['runs']} runs, "
-          f"{totals['unstable']} unstable loops; {time.perf_counter() - start:.1f} s")
+          f"{totals['unstable']} unstable loops; {time.process_time() - start:.1f} s CPU")
     detection_under_delta = {}
     for name, (detected, isolated, n) in hits.items():
         detection_under_delta[name] = {"runs": n, "detection_rate": detected / n, "isolation_rate": isolated / detected}

@@ -108,5 +108,9 @@ def test_bad_campaign_input_is_named(setup):
         calibrate(mc, logic, probability=1.2, n_runs=100)
     with pytest.raises(InputError, match="chunk_runs"):
         mc.runs(3, np.random.default_rng(0), chunk_runs=0)
+    with pytest.raises(InputError, match="positive integer, got 0"):
+        mc.runs(0, np.random.default_rng(0))
+    with pytest.raises(InputError, match="triple"):
+        mc.scenario_runs([], np.random.default_rng(0))
     with pytest.raises(InsufficientRunsError, match="30 fault-free runs"):
         calibrate(mc, logic, alarms_per_hour=0.01, n_runs=30)

@@ -16,7 +16,7 @@ Discretization (Franklin, Powell & Workman, *Digital Control of Dynamic Systems*
 ``G1 = 0`` and FOH columns ``G0 = E_f - E_s / dt``, ``G1 = E_s / dt``.  The change
 of variable ``z_k = x_k - G1 u_k`` gives the ordinary discrete system
 ``z_{k+1} = Phi z_k + (Phi G1 + G0) u_k``, ``y_k = C z_k + (D + C G1) u_k``,
-``z_0 = x_0 - G1 u_0``, which both methods below propagate; the result is exact up
+``z_0 = x_0 - G1 u_0``, which the methods below propagate; the result is exact up
 to rounding for inputs that follow the hold assumption.
 
 Methods (same result to rounding, compared in ``tests/sim/test_lti.py``):
@@ -34,10 +34,11 @@ Methods (same result to rounding, compared in ``tests/sim/test_lti.py``):
   columns ``Phi^(L-1-l) Gamma`` (the lifting of Khargonekar, Poolla & Tannenbaum 1985,
   *IEEE TAC* 30(11); Chen & Francis 1995, *Optimal Sampled-Data Control Systems*,
   ch. 8).  Runs are the rows, so a product is a matrix-matrix product (BLAS 3) of
-  ``runs x (n + nu L)`` by ``(n + nu L) x (ny L + n)``: about ``2 (ny nu L + (2 ny +
-  nu) n + n^2 / L)`` flops per run and sample instead of ``2 (n^2 + n nu + ny n)``
-  memory-bound flops of one ``Phi @ Z`` per sample, and a Python loop over ``nt / L``
-  blocks instead of ``nt`` samples (``benchmarks/bench_montecarlo.py``);
+  ``runs x (n + nu L)`` by ``(n + nu L) x (ny L + n)``: ``2 (ny nu L + (ny + nu) n +
+  n^2 / L)`` flops per run and sample (960 for the study's loop, n = 32, nu = 4,
+  ny = 3, L = 16) instead of the ``2 (n^2 + nu n + ny n)`` (2496) of stepping, and a
+  Python loop over ``nt / L`` blocks instead of ``nt`` samples
+  (``benchmarks/bench_montecarlo.py``);
 * ``"step"``: the state of all runs advanced together, one matrix product
   ``Phi @ Z`` per step (Z has one column per run);
 * ``"fft"``: the discrete impulse response ``h_k`` (ny x nu, one stepping per

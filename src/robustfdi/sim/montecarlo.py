@@ -11,8 +11,13 @@ Random inputs per run: sensor noise with per-sample standard deviations W_n (eqs
 47-49) and the gust's white input with per-sample standard deviation ``gust_std``
 (1 by default: W_dist carries the gust's size, as in the H-infinity design), sampled
 every ``dt`` and held first-order, as :class:`robustfdi.sim.scenarios.SensorNoise`.
-The deterministic part (command, faults) is simulated once and added (linearity);
-the random parts of all runs are one :func:`robustfdi.sim.lti.simulate_batch` call.
+The deterministic part (command, faults) is simulated once per scenario and added
+(linearity); the random parts of all runs go through one
+:class:`robustfdi.sim.lti.BlockRecursion` (exact mixed-hold discretization and its
+lifted matrices computed once, the noise's standard deviations folded into them),
+``chunk_runs`` runs at a time: their unit normal samples are drawn into one reused
+buffer (the stream, run after run, does not depend on the chunk size) and the block
+recursion adds the runs' responses onto the deterministic one in place.
 
 :func:`calibrate` sets the thresholds of a :class:`robustfdi.fdi.decision.DecisionLogic`
 for a target number of false alarms per flight hour from fault-free runs;
@@ -142,7 +147,9 @@ class FdiMonteCarlo:
         of one scenario (the setup's command unless ``command`` is given), see
         :meth:`scenario_runs`."""
         command = self.command if command is None else command
-        return self._noisy_runs([(command, elevator_fault, q_fault)], np.zeros(n_runs, dtype=int), rng,
+        if int(n_runs) != n_runs or n_runs < 1:
+            raise InputError(f"n_runs must be a positive integer, got {n_runs}")
+        return self._noisy_runs([(command, elevator_fault, q_fault)], np.zeros(int(n_runs), dtype=int), rng,
                                 system, chunk_runs)
 
     def scenario_runs(self, scenarios, rng, *, system: ct.StateSpace | None = None,
@@ -153,12 +160,13 @@ class FdiMonteCarlo:
         The result equals ``runs(1, rng, ...)`` called once per scenario in order (same
         noise draws).  The noise of run i is ``rng.standard_normal((4, nt))`` scaled by
         ``(noise_std, gust_std)``, drawn run after run, ``chunk_runs`` runs at a time
-        (the stream, hence the result, does not depend on ``chunk_runs``).  The
-        deterministic response of each distinct scenario is simulated once and added
-        (linearity); all runs go through :func:`robustfdi.sim.lti.simulate_batch`'s
-        block method.
+        (the stream, hence the result, does not depend on ``chunk_runs`` beyond
+        rounding: ``tests/sim/test_montecarlo.py``).  The deterministic response of each
+        distinct scenario is simulated once and added (linearity).
         """
         scenarios = [tuple(s) for s in scenarios]
+        if not scenarios or any(len(s) != 3 for s in scenarios):
+            raise InputError("scenario_runs needs at least one (command, elevator_fault, q_fault) triple")
         distinct = list(dict.fromkeys(scenarios))
         which = np.array([distinct.index(s) for s in scenarios], dtype=int)
         return self._noisy_runs(distinct, which, rng, system, chunk_runs)
