@@ -57,17 +57,23 @@ def test_block_step_and_fft_methods_agree_on_random_systems(foh):
                                simulate_batch(sys, 0.01, u, foh_inputs=foh, method="step")[:, 1], atol=1e-11)
 
 
-def test_input_subsets_scales_and_accumulation_equal_the_full_simulation():
+def test_input_subsets_scales_and_offsets_equal_the_full_simulation():
     rng = np.random.default_rng(8)
     sys = _stable_random_system(8, 9, 3, 4)
     u = rng.standard_normal((5, 4, 333))
     full = simulate_batch(sys, 0.02, u, foh_inputs=(1, 3), outputs=[2, 0], method="step")
     scale = np.abs(full).max()
-    # inputs 1 and 3 only, as unit samples scaled inside the matrices, added onto the response to 0 and 2
+    # inputs 1 and 3 as unit samples scaled inside the matrices, plus a common response to inputs 0 and 2
     recursion = BlockRecursion(sys, 0.02, inputs=[3, 1], outputs=[2, 0], foh_inputs=(1, 3), input_scale=[2.0, 0.5])
-    y = simulate_batch(sys, 0.02, u[:, [0, 2]], inputs=[0, 2], foh_inputs=(1, 3), outputs=[2, 0])
-    recursion.run(u[:, [3, 1]] / [[2.0], [0.5]], out=y, accumulate=True)
-    assert np.abs(y - full).max() <= 1e-12 * scale
+    common = simulate_batch(sys, 0.02, u[:1, [0, 2]], inputs=[0, 2], foh_inputs=(1, 3), outputs=[2, 0])
+    y = np.empty_like(full)
+    recursion.run(u[:, [3, 1]] / [[2.0], [0.5]], out=y, offset=common)    # inputs 0 and 2 of run 0 in every run
+    expected = simulate_batch(sys, 0.02, np.concatenate([np.broadcast_to(u[:1, [0, 2]], (5, 2, 333)), u[:, [1, 3]]],
+                                                        axis=1), inputs=[0, 2, 1, 3], foh_inputs=(1, 3),
+                              outputs=[2, 0], method="step")
+    assert np.abs(y - expected).max() <= 1e-12 * scale
+    assert np.abs(simulate_batch(sys, 0.02, u[:, [0, 2, 3, 1]], inputs=[0, 2, 3, 1], foh_inputs=(1, 3),
+                                 outputs=[2, 0]) - full).max() <= 1e-12 * scale
     x0 = rng.standard_normal((5, 9))
     with_state = simulate_batch(sys, 0.02, u, foh_inputs=(1, 3), x0=x0, method="step")
     np.testing.assert_allclose(BlockRecursion(sys, 0.02, foh_inputs=(1, 3)).run(u, x0=x0), with_state,
@@ -101,6 +107,8 @@ def test_bad_input_is_named():
         BlockRecursion(sys, 0.1, input_scale=[1.0, 2.0])
     with pytest.raises(InputError, match="block_steps"):
         BlockRecursion(sys, 0.1, block_steps=0)
+    with pytest.raises(InputError, match="offset of shape"):
+        BlockRecursion(sys, 0.1).run(np.ones((2, 1, 5)), offset=np.zeros((3, 1, 5)))
     with pytest.raises(InputError, match="out must be"):
         BlockRecursion(sys, 0.1).run(np.ones((2, 1, 5)), out=np.zeros((2, 1, 4)))
     with pytest.raises(InputError, match="non-finite"):

@@ -164,22 +164,27 @@ class BlockRecursion:
         with np.errstate(over="ignore", invalid="ignore"):      # an unstable system is reported by run
             self.M = _lifted(Phi, Gamma, C, D[rows][:, columns] * scale + C @ G1, self.block_steps)
 
-    def run(self, u, *, x0=None, out=None, accumulate: bool = False) -> np.ndarray:
+    def run(self, u, *, x0=None, out=None, offset=None) -> np.ndarray:
         """Outputs (runs, noutputs, nt) for inputs ``u`` (runs, ninputs, nt) from the state
-        ``x0`` ((n,) or (runs, n), default 0), written into ``out`` (or added to it with
-        ``accumulate=True``).  The runs are simulated together: pass ``u`` in chunks of a
-        few hundred runs for cache (the result does not depend on the chunking)."""
+        ``x0`` ((n,) or (runs, n), default 0), plus ``offset`` if given (an array that
+        broadcasts to the outputs, e.g. the response to the inputs common to all runs),
+        written into ``out`` if given.  The runs are simulated together: pass ``u`` in
+        chunks of a few hundred runs for cache (the result does not depend on the chunking)."""
         u = np.asarray(u, dtype=float)
         if u.ndim != 3 or u.shape[1] != self.ninputs or u.shape[2] < 1:
             raise InputError(f"u must have shape (runs, {self.ninputs}, nt), got {np.shape(u)}")
         runs, nu, nt = u.shape
         shape = (runs, self.noutputs, nt)
         if out is None:
-            if accumulate:
-                raise InputError("accumulate=True needs out")
             out = np.empty(shape)
         elif out.shape != shape or out.dtype != float:
             raise InputError(f"out must be a float array of shape {shape}, got {out.shape} ({out.dtype})")
+        if offset is not None:
+            offset = np.asarray(offset, dtype=float)
+            try:
+                offset = np.broadcast_to(offset, shape)
+            except ValueError:
+                raise InputError(f"offset of shape {offset.shape} does not broadcast to the outputs {shape}") from None
         n, ny, L, M = self.n, self.noutputs, self.block_steps, self.M
         if x0 is not None:
             x0 = np.asarray(x0, dtype=float)
@@ -198,10 +203,10 @@ class BlockRecursion:
                 samples = slice(j * L, (j + 1) * L)
                 block_inputs[...] = u[:, :, samples]
                 np.matmul(state_and_inputs, M, out=product)
-                if accumulate:
-                    out[:, :, samples] += block_outputs
-                else:
+                if offset is None:
                     out[:, :, samples] = block_outputs
+                else:
+                    np.add(block_outputs, offset[:, :, samples], out=out[:, :, samples])
                 state_and_inputs[:, :n] = product[:, ny * L:]
             rest = nt - full * L
             if rest:      # a shorter last block: T is block lower triangular, its leading rows and columns serve
@@ -209,10 +214,7 @@ class BlockRecursion:
                 used = np.concatenate([np.arange(n), n + (np.arange(nu)[:, None] * L + np.arange(rest)).ravel()])
                 wanted = (np.arange(ny)[:, None] * L + np.arange(rest)).ravel()
                 last = (state_and_inputs[:, used] @ M[np.ix_(used, wanted)]).reshape(runs, ny, rest)
-                if accumulate:
-                    out[:, :, full * L:] += last
-                else:
-                    out[:, :, full * L:] = last
+                out[:, :, full * L:] = last if offset is None else last + offset[:, :, full * L:]
         _check_finite(out, u, self.A)
         return out
 

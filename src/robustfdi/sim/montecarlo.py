@@ -17,7 +17,7 @@ The deterministic part (command, faults) is simulated once per scenario and adde
 lifted matrices computed once, the noise's standard deviations folded into them),
 ``chunk_runs`` runs at a time: their unit normal samples are drawn into one reused
 buffer (the stream, run after run, does not depend on the chunk size) and the block
-recursion adds the runs' responses onto the deterministic one in place.
+recursion adds the deterministic response as it writes the runs' outputs.
 
 :func:`calibrate` sets the thresholds of a :class:`robustfdi.fdi.decision.DecisionLogic`
 for a target number of false alarms per flight hour from fault-free runs;
@@ -192,8 +192,7 @@ class FdiMonteCarlo:
             part = slice(start, min(start + chunk, which.size))
             unit = samples[:part.stop - part.start]
             rng.standard_normal(out=unit)
-            y[part] = base[0] if len(scenarios) == 1 else base[which[part]]
-            noisy.run(unit, out=y[part], accumulate=True)
+            noisy.run(unit, out=y[part], offset=base[0] if len(scenarios) == 1 else base[which[part]])
         return y[:, :-1], y[:, -1]
 
 
