@@ -101,8 +101,12 @@ def test_bad_input_is_named():
     unstable = ct.ss([[50.0]], [[1.0]], [[1.0]], [[0.0]])
     with pytest.raises(SimulationError, match="diverged"):
         simulate_batch(unstable, 1.0, np.ones((1, 400)))
-    with pytest.raises(InputError, match="inputs must index"):
+    with pytest.raises(InputError, match=r"inputs must index the system's 1 inputs, got \[1\]"):
         simulate_batch(sys, 0.1, np.ones((1, 5)), inputs=[1])
+    with pytest.raises(InputError, match=r"foh_inputs must index.*\[3\]"):
+        simulate_batch(sys, 0.1, np.ones((1, 5)), foh_inputs=[3], method="step")
+    with pytest.raises(InputError, match=r"outputs must index the system's 1 outputs"):
+        simulate_batch(sys, 0.1, np.ones((1, 5)), outputs=[-1])
     with pytest.raises(InputError, match="input_scale"):
         BlockRecursion(sys, 0.1, input_scale=[1.0, 2.0])
     with pytest.raises(InputError, match="block_steps"):

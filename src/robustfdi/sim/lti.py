@@ -115,10 +115,11 @@ def _matrices(sys):
     return (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
 
 
-def _indices(label, chosen, count):
+def _indices(label, chosen, count, kind="inputs"):
+    """``chosen`` (None: all) as an index array into the system's ``count`` ``kind``."""
     index = np.arange(count) if chosen is None else np.asarray(list(chosen), dtype=int).reshape(-1)
     if index.size and (index.min() < 0 or index.max() >= count):
-        raise InputError(f"{label} must index the system's {count} {label}, got {index.tolist()}")
+        raise InputError(f"{label} must index the system's {count} {kind}, got {index.tolist()}")
     return index
 
 
@@ -150,8 +151,8 @@ class BlockRecursion:
         if int(block_steps) < 1:
             raise InputError(f"block_steps must be >= 1, got {block_steps}")
         columns = _indices("inputs", inputs, B.shape[1])
-        rows = _indices("outputs", outputs, C.shape[0])
-        _indices("inputs", foh_inputs, B.shape[1])
+        rows = _indices("outputs", outputs, C.shape[0], "outputs")
+        _indices("foh_inputs", foh_inputs, B.shape[1])
         scale = np.ones(columns.size) if input_scale is None else np.asarray(input_scale, dtype=float).reshape(-1)
         if scale.shape != columns.shape or not np.all(np.isfinite(scale)):
             raise InputError(f"input_scale needs {columns.size} finite factors, got {input_scale}")
@@ -243,7 +244,8 @@ def simulate_batch(sys: ct.StateSpace, dt: float, u, *, foh_inputs=(), inputs=No
     if single:
         u = u[None]
     columns = _indices("inputs", inputs, B.shape[1])
-    rows = _indices("outputs", outputs, C.shape[0])
+    rows = _indices("outputs", outputs, C.shape[0], "outputs")
+    _indices("foh_inputs", foh_inputs, B.shape[1])
     if u.ndim != 3 or u.shape[1] != columns.size or u.shape[2] < 1:
         raise InputError(f"u must have shape (runs, {columns.size}, nt) or ({columns.size}, nt), "
                          f"got {np.shape(u)}")
