@@ -9,7 +9,7 @@
    against a Python loop of today's per-run simulation (``sim.closed_loop.simulate_linear``
    on the same loop, timed on a subset and scaled) and against the release's batched FFT
    method (``simulate_batch(method="fft")``, same noise), in this process.  CPU time
-   (``time.process_time``, OpenBLAS on one thread), best of 3: runs per second per core,
+   (``time.process_time``, OpenBLAS on one thread), best of 5: runs per second per core,
    CPU time per run, the ratios, the time per stage (noise draws, simulation, decision
    statistic) and the agreement of the batch with ``simulate_linear`` on the same noise
    samples (a fault-free and a fault run, no gust: ``simulate_linear``'s loop has none).
@@ -54,7 +54,7 @@ from robustfdi.study.evaluation import noise_std  # noqa: E402
 AGREEMENT_TOL = 1e-10
 
 
-def best_of(fn, repeats=3):
+def best_of(fn, repeats=5):
     """Smallest CPU time (s) of ``repeats`` calls of ``fn``."""
     times = []
     for _ in range(repeats):
@@ -121,7 +121,7 @@ def throughput(components, setup, logic, runs):
     worst = agreement(components, setup, system)
     per_run = lambda seconds: seconds / runs * 1e3  # noqa: E731
     print(f"throughput ({runs} runs of {setup.t_final:g} s, dt {setup.dt:g} ({setup.time.size} samples), "
-          f"{setup.system.nstates} states, 4 noise inputs; CPU time, one BLAS thread, best of 3; "
+          f"{setup.system.nstates} states, 4 noise inputs; CPU time, one BLAS thread, best of 5; "
           f"machine shared and loaded: ratios are the measure)")
     print(f"  batched (block)   {batched:8.3f} s  {runs / batched:8.0f} runs/s/core  {per_run(batched):7.3f} ms/run")
     print(f"    of which noise  {draws:8.3f} s  {runs / draws:8.0f} runs/s/core  {per_run(draws):7.3f} ms/run "
@@ -148,7 +148,7 @@ def sweep(setup, runs):
     random = [labels.index(name) for name in RANDOM_INPUTS]
     unit = np.random.default_rng(0).standard_normal((runs, len(random), setup.time.size))
     out = np.empty((runs, setup.system.noutputs - 1, setup.time.size))
-    print(f"block recursion of the noise part, runs/s/core (CPU time, best of 3, {runs} runs; rows: block_steps, "
+    print(f"block recursion of the noise part, runs/s/core (CPU time, best of 5, {runs} runs; rows: block_steps, "
           f"columns: runs per chunk)")
     chunks = (64, 128, 256, 512)
     print("  L \\ chunk " + "".join(f"{c:>8d}" for c in chunks))

@@ -35,8 +35,8 @@ Methods (same result to rounding, compared in ``tests/sim/test_lti.py``):
   *IEEE TAC* 30(11); Chen & Francis 1995, *Optimal Sampled-Data Control Systems*,
   ch. 8).  Runs are the rows, so a product is a matrix-matrix product (BLAS 3) of
   ``runs x (n + nu L)`` by ``(n + nu L) x (ny L + n)``: ``2 (ny nu L + (ny + nu) n +
-  n^2 / L)`` flops per run and sample (960 for the study's loop, n = 32, nu = 4,
-  ny = 3, L = 16) instead of the ``2 (n^2 + nu n + ny n)`` (2496) of stepping, and a
+  n^2 / L)`` flops per run and sample (1110 for the study's loop, n = 32, nu = 4,
+  ny = 3, L = 24) instead of the ``2 (n^2 + nu n + ny n)`` (2496) of stepping, and a
   Python loop over ``nt / L`` blocks instead of ``nt`` samples
   (``benchmarks/bench_montecarlo.py``);
 * ``"step"``: the state of all runs advanced together, one matrix product
@@ -60,6 +60,10 @@ __all__ = ["BlockRecursion", "mixed_hold_discretization", "simulate_batch"]
 
 
 _CACHE_SIZE = 16
+#: Samples per block of the block method: 24 was the fastest of 8-48 on the study's 32- and 34-state
+#: loops (4 noise inputs, 3 outputs; 10-25 % over 16 in interleaved timings, ``bench_montecarlo.py --sweep``):
+#: longer blocks mean fewer, longer strided copies per run but more flops in the Toeplitz part.
+BLOCK_STEPS = 24
 _DISCRETIZATION_CACHE: dict = {}
 _RESPONSE_CACHE: dict = {}
 
@@ -144,7 +148,7 @@ class BlockRecursion:
     """
 
     def __init__(self, sys: ct.StateSpace, dt: float, *, inputs=None, outputs=None, foh_inputs=(),
-                 input_scale=None, block_steps: int = 16):
+                 input_scale=None, block_steps: int = BLOCK_STEPS):
         A, B, C, D = _matrices(sys)
         if not (np.isfinite(dt) and dt > 0):
             raise InputError(f"dt must be positive and finite, got {dt}")
@@ -221,7 +225,7 @@ class BlockRecursion:
 
 
 def simulate_batch(sys: ct.StateSpace, dt: float, u, *, foh_inputs=(), inputs=None, outputs=None, x0=None,
-                   method: str = "auto", chunk_runs: int = 256, block_steps: int = 16, out=None) -> np.ndarray:
+                   method: str = "auto", chunk_runs: int = 256, block_steps: int = BLOCK_STEPS, out=None) -> np.ndarray:
     """Outputs of ``sys`` for a batch of input histories, exact for the holds.
 
     ``u``: (runs, len(inputs), nt) samples ``u_k`` at ``t_k = k dt`` (a 2-D array is
@@ -233,9 +237,8 @@ def simulate_batch(sys: ct.StateSpace, dt: float, u, *, foh_inputs=(), inputs=No
     given (a float array of that shape).  ``method``: ``"block"``, ``"step"``,
     ``"fft"`` or ``"auto"`` (block when ``nt > block_steps``, else step); all agree to
     rounding.  ``chunk_runs`` runs are simulated at a time (memory of the FFT method,
-    cache of the block method); ``block_steps`` is the block method's ``L`` (16 was the
-    fastest on the study's 32-state loop, ``benchmarks/bench_montecarlo.py``; the result
-    does not depend on it beyond rounding).  Raises :class:`SimulationError` if the
+    cache of the block method); ``block_steps`` is the block method's ``L``
+    (:data:`BLOCK_STEPS`; the result does not depend on it beyond rounding).  Raises :class:`SimulationError` if the
     response is not finite (unstable system over a long horizon).
     """
     A, B, C, D = _matrices(sys)
