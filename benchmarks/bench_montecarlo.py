@@ -36,7 +36,8 @@ from robustfdi.sim.montecarlo import FdiMonteCarlo, calibrate, evaluate, fdi_loo
 from robustfdi.sim.scenarios import Scenario, SensorNoise, doublet, step  # noqa: E402
 from robustfdi.sim.uncertainty import (delta_campaign, guaranteed_fault_size,  # noqa: E402
                                        uncertainty_gain)
-from robustfdi.study.fdi_statistics import DRIFT_SIGMAS, decision_logic, paper_fault_cases  # noqa: E402
+from robustfdi.study.fdi_statistics import (DRIFT_SIGMAS, decision_logic, fluid_delays,  # noqa: E402
+                                            paper_fault_cases)
 from robustfdi.study.evaluation import noise_std  # noqa: E402
 
 
@@ -80,9 +81,11 @@ def detection(setup, logic, cases, runs, label, *, calibration_runs, rate, calib
           f"({[e['method'] for e in calibrated.calibration['estimates']]}); {result.false_alarms} false alarms "
           f"in {runs} fault-free runs (95 % upper bound {result.false_alarm_upper_per_hour:.3f} per hour); "
           f"{seconds:.1f} s")
+    predicted = fluid_delays(setup, calibrated, cases)
     for f in result.faults:
         print(f"  {f.name:9s} detected {f.detection_rate:.4f}, isolated {f.isolation_rate:.4f}, "
-              f"median delay {f.median_delay:.2f} s, max {f.max_delay:.2f} s, early {f.early_alarm_rate:.4f}")
+              f"median delay {f.median_delay:.2f} s (mean-path prediction {predicted[f.name]:.2f} s), "
+              f"max {f.max_delay:.2f} s, early {f.early_alarm_rate:.4f}")
     return calibrated, result
 
 

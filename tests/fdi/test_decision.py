@@ -56,6 +56,35 @@ def test_statistic_is_cusum_of_dead_zoned_post_filtered_residual():
     np.testing.assert_allclose(logic.statistic(r, u), expected, rtol=1e-12, atol=1e-15)
 
 
+def test_per_residual_post_filters():
+    """One time constant per residual: each residual is low-passed with its own pole, the dead zone's
+    gains are those of a single-pole logic for that residual, and the record runs in plain numpy."""
+    taus = (0.5, 0.1)
+    poles = [math.exp(-DT / tau) for tau in taus]
+    bound = DeltaBound.from_systems(ct.ss(G_RD), W_U, DT, poles)
+    logic = DecisionLogic(("elevator", "q_sensor"), DT, taus, (0.3, 0.05), (0.2, 0.1), bound)
+    assert logic.pole == tuple(poles) and logic.time_constants == taus
+    r, u = _recorded(3)
+    z = logic.post_filter(r)
+    for i, tau in enumerate(taus):
+        single = DecisionLogic(("a", "b"), DT, tau, (0.3, 0.05), (0.2, 0.1))
+        np.testing.assert_allclose(z[i], single.post_filter(r)[i], rtol=1e-13, atol=1e-16)
+        alone = DeltaBound.from_systems(ct.ss(G_RD), W_U, DT, poles[i])
+        assert bound.gains[i] == pytest.approx(alone.gains[i], rel=1e-12)
+    assert bound.gains[1] != pytest.approx(DeltaBound.from_systems(ct.ss(G_RD), W_U, DT, poles[0]).gains[1], rel=1e-3)
+    record = json.loads(json.dumps(logic.to_dict()))
+    assert record["post_filter"]["time_constant"] == list(taus)
+    assert DecisionLogic.from_dict(record).to_dict() == record
+    for seed in range(3):
+        r, u = _recorded(seed, fault_at=700)
+        r[1, 900:] -= 0.5                                    # a q-residual step after the elevator one
+        assert run_decision_record(record, r, u) == logic.decide(r, u)
+    with pytest.raises(InputError, match="one post-filter time_constant per residual"):
+        DecisionLogic(("a", "b"), DT, (0.5,), (0.1, 0.1), (0.2, 0.2))
+    with pytest.raises(InputError, match="one post-filter pole per residual"):
+        DeltaBound.from_systems(ct.ss(G_RD), W_U, DT, poles[:1])
+
+
 def test_bad_records_are_named():
     with pytest.raises(InputError, match="one drift and one threshold"):
         DecisionLogic(("a", "b"), DT, 0.5, (0.1,), (0.2, 0.2))

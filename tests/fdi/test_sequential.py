@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from robustfdi.errors import InputError, InsufficientRunsError
-from robustfdi.fdi.sequential import (cusum, dead_zone, first_alarms, per_run_probability,
+from robustfdi.fdi.sequential import (cusum, dead_zone, first_alarms, fluid_delay, per_run_probability,
                                       siegmund_arl, threshold_for_rate)
 
 
@@ -29,6 +29,39 @@ def test_cusum_average_run_length_matches_siegmund():
     assert one_sided == pytest.approx((math.exp(5.166) - 6.166) / 0.5, rel=1e-12)
     arl0 = _run_lengths(0.0, 0.5, 4.0, runs=3000, length=3000, seed=1).mean()
     assert arl0 == pytest.approx(one_sided / 2, rel=0.06)
+
+
+def test_noise_free_fluid_delay_against_closed_forms_and_siegmund():
+    # a step of 1 with drift 0.5, dt 1: g_k = 0.5 (k + 1) first exceeds 4 at k + 1 = 9
+    assert fluid_delay(np.ones(50), 0.5, 4.0, 1.0) == 9.0
+    assert fluid_delay(np.r_[np.zeros(10), np.ones(40)], 0.5, 4.0, 1.0, start=10) == 9.0
+    # for large h it is Siegmund's ARL up to O(1) terms: 1 sample (the strict crossing) less
+    # (1.166 - 1 / (2 d)) / d = 0.332 samples here
+    h = 200.0
+    assert fluid_delay(np.ones(1000), 0.5, h, 1.0) - siegmund_arl(1.0, 0.5, h) == pytest.approx(1 - 0.332, abs=1e-3)
+    # a ramp z = c t: the sum int (c t - kappa)+ dt = c (t - kappa/c)^2 / 2 reaches h at kappa/c + sqrt(2 h / c)
+    dt = 1e-3
+    t = np.arange(4000) * dt
+    assert fluid_delay(2.0 * t, 0.5, 1.0, dt) == pytest.approx(0.25 + 1.0, abs=2 * dt)
+    assert fluid_delay(np.full(10, 0.4), 0.5, 1.0, 1.0) == math.inf
+    with pytest.raises(InputError, match="one signal"):
+        fluid_delay(np.ones((2, 5)), 0.5, 1.0, 1.0)
+
+
+def test_fluid_delay_predicts_the_median_delay_of_a_lagged_step_in_noise():
+    # a first-order lagged step (tau 20 samples) of 1 in unit white noise, drift 0.5, h 30: the
+    # median Monte Carlo delay is the fluid prediction with the rectified mean, a few samples earlier:
+    # the reflected sum is not 0 at the rise but ~ var / (2 |mean increment|) = 0.34 / 0.2 = 1.7 above,
+    # 1.7 / 0.5 = 3.4 samples of the final slope; without the noise's rectified mean (E max(n, 0) = 0.4
+    # at 0) the prediction would be 25 % late
+    k = np.arange(400)
+    response = 1 - np.exp(-k / 20.0)
+    predicted = fluid_delay(response, 0.5, 30.0, 1.0, noise_std=1.0)
+    assert fluid_delay(response, 0.5, 30.0, 1.0) > 1.2 * predicted
+    x = response + np.random.default_rng(4).standard_normal((2000, 1, k.size))
+    index, _ = first_alarms(cusum(x, 0.5, 1.0), [30.0])
+    assert np.all(index >= 0)
+    assert predicted - 5 <= np.median(index + 1) <= predicted
 
 
 def test_rectified_cusum_of_a_constant():

@@ -237,3 +237,67 @@ def test_best_tustin_keeps_a_lightly_damped_slow_mode_in_place():
     # the relative frequency shift (2/T) tan(wp T/2)/wp - 1 over the resonance's relative width 2 zeta
     shift = (100.0 * np.tan(10.0 / 100.0) / 10.0 - 1.0)
     assert warped.at_rad_s == pytest.approx(wn, rel=0.05) and warped.max_relative_error > shift / (2 * zeta)
+
+
+#: The filter-file example of docs/notes/qdelay.md (for docs/USAGE.md, "Controller and filter files"):
+#: keep the two identical.  It runs filter.json on a recorded flight (flight.npz) in plain numpy.
+FILTER_FILE_EXAMPLE = '''
+import json
+import numpy as np
+from scipy.linalg import expm
+from robustfdi.fdi.decision import run_decision_record
+
+record = json.load(open("filter.json"))
+A, B, C, D = (np.atleast_2d(np.array(record[k], dtype=float)) for k in "ABCD")
+decision = record["decision"]
+flight = np.load("flight.npz")              # u (nt,) elevator command deg; y (3, nt) alpha deg, q deg/s, an g
+signals = np.vstack([flight["u"], flight["y"]])   # the filter's inputs (elevator, alpha, q, an), from trim
+n, m = B.shape
+E = expm(np.block([[A, B], [np.zeros((m, n + m))]]) * decision["dt"])   # zero-order hold over dt
+x, residuals = np.zeros(n), np.empty((C.shape[0], signals.shape[1]))
+for k in range(signals.shape[1]):
+    residuals[:, k] = C @ x + D @ signals[:, k]
+    x = E[:n, :n] @ x + E[:n, n:] @ signals[:, k]
+alarm, isolated = run_decision_record(decision, residuals, flight["u"])
+print(alarm * decision["dt"] if alarm >= 0 else None, decision["residuals"][isolated] if alarm >= 0 else None)
+'''
+
+
+def test_filter_file_example_runs_the_file_on_a_recorded_flight(tmp_path, monkeypatch, capsys):
+    """The example reads filter.json (per-residual post-filters, adaptive dead zone, thresholds,
+    isolation rule) and a recorded flight, and decides as DecisionLogic does on the same file."""
+    import math
+
+    from robustfdi.fdi.decision import DecisionLogic
+    from robustfdi.fdi.guaranteed import DeltaBound
+    from robustfdi.sim.lti import simulate_batch
+
+    dt = 0.01
+    rng = np.random.default_rng(5)
+    A = -np.diag([2.0, 5.0, 3.0]) + 0.2 * rng.standard_normal((3, 3))
+    R = filter_signals(ct.ss(A, rng.standard_normal((3, 4)), rng.standard_normal((2, 3)), np.zeros((2, 4))),
+                       ("elevator", "q_sensor"))
+    taus = (0.3, 0.1)
+    bound = DeltaBound.from_systems(ct.ss(ct.tf([[[3.0]], [[0.5]]], [[[1.0, 2.0]], [[1.0, 4.0]]])),
+                                    ct.ss(ct.tf([2.0, 4.0], [1.0, 20.0])), dt, [math.exp(-dt / t) for t in taus])
+    nt = 3000
+    u = 0.2 * np.sin(np.arange(nt) * dt)
+    y = 0.01 * rng.standard_normal((3, nt))
+    y[1, 1500:] += 0.5                                        # a q-sensor bias from 15 s
+    residuals = simulate_batch(R, dt, np.vstack([u, y]))
+    logic = DecisionLogic(("elevator", "q_sensor"), dt, taus, (0.05, 0.02), (1.0, 1.0), bound)
+    before = logic.statistic(residuals, u)[:, :1500].max(axis=1)     # thresholds above the fault-free part
+    logic = logic.with_thresholds(1.5 * before + 1e-3, {})
+    monkeypatch.chdir(tmp_path)
+    write_system_file("filter.json", R, kind="filter", decision=logic.to_dict())
+    np.savez("flight.npz", u=u, y=y)
+    exec(compile(FILTER_FILE_EXAMPLE, "FILTER_FILE_EXAMPLE", "exec"), {})
+    printed = capsys.readouterr().out.split()
+    index, isolated = logic.decide(residuals, u)
+    assert index > 1500                                        # no alarm before the bias, one after
+    assert printed == [repr(index * dt), logic.residuals[isolated]]
+    # the .mat twin carries the same decision record
+    from_mat = load_filter(tmp_path / "filter.mat").decision
+    from robustfdi.fdi.decision import run_decision_record
+    assert run_decision_record(from_mat, residuals, u) == (index, isolated)
+    assert DecisionLogic.from_dict(from_mat).decide(residuals, u) == (index, isolated)

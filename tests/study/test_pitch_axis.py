@@ -175,13 +175,14 @@ def test_fdi_statistics_on_the_noise_optimal_filter(study):
     on the statistic without the dead zone, which bounds the dead-zoned one under every Delta),
     exported in filter.json, and meeting issue 9's delay targets on the preset's seeded runs."""
     from robustfdi.fdi.decision import run_decision_record
+    from robustfdi.study.fdi_statistics import POST_FILTER_S
 
     _, out, _ = study
     stats = json.loads((out / "results.json").read_text())["scenarios"]["fdi_statistics"]
     assert "error" not in stats and stats["filter_variant"] == "noise_optimal"
     logic = stats["decision_logic"]
     assert "without the dead zone" in logic["calibration"]["peaks_of"]
-    assert logic["post_filter"]["time_constant"] == 0.3 and logic["adaptive_threshold"] is not None
+    assert logic["post_filter"]["time_constant"] == list(POST_FILTER_S) and logic["adaptive_threshold"] is not None
     assert json.loads((out / "filter.json").read_text())["decision"] == logic
     assert stats["false_alarms"] == 0
     for fault in stats["faults"]:

@@ -5,7 +5,8 @@
 seconds, into alarms:
 
 1. post-filter: ``z_k = a z_{k-1} + (1 - a) r_k`` from ``z_{-1} = 0``,
-   ``a = exp(-dt / tau)`` (first-order low-pass, time constant ``tau``);
+   ``a = exp(-dt / tau)`` (first-order low-pass, time constant ``tau``; one for all residuals
+   or one per residual);
 2. uncertainty dead zone (if ``delta_bound`` is set): ``x = dz(z, b_k)`` with
    ``b_k`` the guaranteed bound of what the admissible uncertainty can put into ``z``
    given ``u`` (:class:`robustfdi.fdi.guaranteed.DeltaBound`); otherwise ``x = z``;
@@ -46,7 +47,8 @@ class DecisionLogic:
     """Post-filter, statistic, thresholds, adaptive bound and isolation of m residuals.
 
     ``residuals``: names (in the filter's output order); ``dt``: sample time (s);
-    ``time_constant``: post-filter tau (s); ``drift``: CUSUM drifts kappa_i (residual
+    ``time_constant``: post-filter tau (s), a number (every residual) or a tuple (one per
+    residual: a fast one where the residual's fault must be seen quickly); ``drift``: CUSUM drifts kappa_i (residual
     units); ``thresholds``: h_i (residual units x s); ``delta_bound``: the
     uncertainty-adaptive part or None; ``calibration``: how the thresholds were set
     (target alarms per hour, runs, seeds, per-residual tail estimates; JSON data).
@@ -62,10 +64,15 @@ class DecisionLogic:
 
     def __post_init__(self):
         m = len(self.residuals)
-        for name in ("dt", "time_constant"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise InputError(f"{name} must be positive and finite, got {value}")
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise InputError(f"dt must be positive and finite, got {self.dt}")
+        if not np.isscalar(self.time_constant):
+            object.__setattr__(self, "time_constant", tuple(float(t) for t in self.time_constant))
+            if len(self.time_constant) != m:
+                raise InputError(f"need one post-filter time_constant per residual ({m}) or one for all, got "
+                                 f"{len(self.time_constant)}")
+        if any(not (np.isfinite(t) and t > 0) for t in self.time_constants):
+            raise InputError(f"time_constant must be positive and finite, got {self.time_constant}")
         if len(self.drift) != m or len(self.thresholds) != m:
             raise InputError(f"need one drift and one threshold per residual ({m}), got "
                              f"{len(self.drift)} and {len(self.thresholds)}")
@@ -78,16 +85,27 @@ class DecisionLogic:
                 raise InputError(f"delta_bound.dt = {self.delta_bound.dt} differs from dt = {self.dt}")
 
     @property
-    def pole(self) -> float:
-        """The discrete post-filter's pole ``a = exp(-dt / tau)``."""
-        return math.exp(-self.dt / self.time_constant)
+    def time_constants(self) -> tuple:
+        """The post-filter time constant of each residual (s)."""
+        tau = self.time_constant
+        return tuple(tau) if isinstance(tau, tuple) else (float(tau),) * len(self.residuals)
+
+    @property
+    def pole(self) -> float | tuple:
+        """The discrete post-filter's pole ``a = exp(-dt / tau)`` (a tuple if tau is per residual)."""
+        poles = tuple(math.exp(-self.dt / tau) for tau in self.time_constants)
+        return poles if isinstance(self.time_constant, tuple) else poles[0]
 
     def post_filter(self, r) -> np.ndarray:
         """``z`` of raw residuals ``r`` (..., m, nt)."""
         from scipy.signal import lfilter
 
-        a = self.pole
-        return lfilter([1 - a], [1, -a], np.asarray(r, dtype=float), axis=-1)
+        r = np.asarray(r, dtype=float)
+        z = np.empty_like(r)
+        for i, tau in enumerate(self.time_constants):
+            a = math.exp(-self.dt / tau)
+            z[..., i, :] = lfilter([1 - a], [1, -a], r[..., i, :], axis=-1)
+        return z
 
     def bound(self, u) -> np.ndarray | float:
         """The dead-zone widths (runs, m, nt) for commands ``u`` (runs, nt), 0 without ``delta_bound``."""
@@ -124,8 +142,9 @@ class DecisionLogic:
 
     def to_dict(self) -> dict:
         return {"residuals": list(self.residuals), "dt": self.dt,
-                "post_filter": {"type": "first_order_lowpass", "time_constant": self.time_constant,
-                                "pole": self.pole, "equation": "z[k] = pole*z[k-1] + (1-pole)*r[k], z[-1] = 0"},
+                "post_filter": {"type": "first_order_lowpass", "time_constant": _json_number_or_list(self.time_constant),
+                                "pole": _json_number_or_list(self.pole),
+                                "equation": "z[k] = pole*z[k-1] + (1-pole)*r[k], z[-1] = 0 (pole per residual if a list)"},
                 "statistic": {"type": "rectified_two_sided_cusum", "drift": list(self.drift),
                               "equation": "S+[k] = max(0, S+[k-1] + (max(x,0) - drift)*dt), "
                                           "S-[k] = max(0, S-[k-1] + (max(-x,0) - drift)*dt), "
@@ -141,10 +160,15 @@ class DecisionLogic:
     @classmethod
     def from_dict(cls, record: dict) -> "DecisionLogic":
         bound = record.get("adaptive_threshold")
+        tau = record["post_filter"]["time_constant"]
         return cls(tuple(record["residuals"]), float(record["dt"]),
-                   float(record["post_filter"]["time_constant"]), tuple(record["statistic"]["drift"]),
+                   float(tau) if np.isscalar(tau) else tuple(float(t) for t in tau), tuple(record["statistic"]["drift"]),
                    tuple(record["thresholds"]), None if bound is None else DeltaBound.from_dict(bound),
                    dict(record.get("calibration", {})))
+
+
+def _json_number_or_list(value):
+    return list(value) if isinstance(value, tuple) else value
 
 
 def run_decision_record(record: dict, residuals, command):
@@ -153,12 +177,14 @@ def run_decision_record(record: dict, residuals, command):
     (deg), both every ``record["dt"]`` s.  Returns ``(alarm sample or -1, residual index
     or -1)``."""
     r, u = np.asarray(residuals, dtype=float), np.asarray(command, dtype=float)
-    dt, a = record["dt"], record["post_filter"]["pole"]
+    dt, a = record["dt"], np.asarray(record["post_filter"]["pole"])
     drift, h = np.asarray(record["statistic"]["drift"]), np.asarray(record["thresholds"])
     bound = record["adaptive_threshold"]
     z, s_up, s_down = np.zeros(r.shape[0]), np.zeros(r.shape[0]), np.zeros(r.shape[0])
     if bound is not None:
-        phi, gamma, form = (np.asarray(bound[k]) for k in ("phi", "gamma", "energy_form"))
+        # atleast_2d / reshape: a .mat round trip turns a 1 x 1 matrix into a number
+        phi, form = np.atleast_2d(bound["phi"]), np.atleast_2d(bound["energy_form"])
+        gamma = np.reshape(bound["gamma"], (phi.shape[0], 1))
         gains, x, energy = bound["energy_margin"] * np.asarray(bound["gains"]), np.zeros(phi.shape[0]), 0.0
     for k in range(r.shape[1]):
         z = a * z + (1 - a) * r[:, k]

@@ -126,16 +126,24 @@ class DeltaBound:
 
     @classmethod
     def from_systems(cls, residual_map: ct.StateSpace, uncertainty_input: ct.StateSpace, dt: float,
-                     post_filter_pole: float, *, energy_margin: float = 1.02) -> "DeltaBound":
+                     post_filter_pole, *, energy_margin: float = 1.02) -> "DeltaBound":
         """``residual_map``: d -> raw residuals (``R_y S G``, before the post-filter);
         ``uncertainty_input``: u -> v (``W_r G_act``, SISO, continuous);
-        ``post_filter_pole``: the discrete post-filter's pole (gains by
-        :func:`sampled_lowpass_l2_norms`)."""
+        ``post_filter_pole``: the discrete post-filter's pole, one for all residuals or one
+        per residual (gains by :func:`sampled_lowpass_l2_norms`, row i with pole i)."""
         if not (np.isfinite(dt) and dt > 0):
             raise InputError(f"dt must be positive and finite, got {dt}")
         if not (np.isfinite(energy_margin) and energy_margin >= 1):
             raise InputError(f"energy_margin must be >= 1, got {energy_margin}")
-        gains = sampled_lowpass_l2_norms(residual_map, post_filter_pole, dt)
+        m = residual_map.noutputs
+        poles = np.broadcast_to(np.asarray(post_filter_pole, dtype=float), (m,)) if np.ndim(post_filter_pole) == 0 \
+            else np.asarray(post_filter_pole, dtype=float)
+        if poles.shape != (m,):
+            raise InputError(f"need one post-filter pole per residual ({m}) or one for all, got {post_filter_pole}")
+        gains = np.empty(m)
+        for pole in np.unique(poles):                      # one Gramian sweep per distinct pole
+            rows = np.flatnonzero(poles == pole)
+            gains[rows] = sampled_lowpass_l2_norms(residual_map[rows.tolist(), :], pole, dt)
         A, B, C, D = (np.asarray(M, dtype=float) for M in (uncertainty_input.A, uncertainty_input.B,
                                                           uncertainty_input.C, uncertainty_input.D))
         if B.shape[1] != 1 or C.shape[0] != 1:
@@ -181,6 +189,7 @@ class DeltaBound:
 
     @classmethod
     def from_dict(cls, record: dict) -> "DeltaBound":
-        return cls(tuple(record["gains"]), float(record["dt"]), np.asarray(record["phi"], dtype=float),
-                   np.asarray(record["gamma"], dtype=float), np.asarray(record["energy_form"], dtype=float),
-                   float(record["energy_margin"]))
+        phi = np.atleast_2d(np.asarray(record["phi"], dtype=float))      # a .mat 1 x 1 matrix reads as a number
+        return cls(tuple(np.atleast_1d(record["gains"]).tolist()), float(record["dt"]), phi,
+                   np.reshape(np.asarray(record["gamma"], dtype=float), (phi.shape[0], 1)),
+                   np.atleast_2d(np.asarray(record["energy_form"], dtype=float)), float(record["energy_margin"]))

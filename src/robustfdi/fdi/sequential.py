@@ -35,7 +35,7 @@ import numpy as np
 from robustfdi.errors import InputError, InsufficientRunsError
 
 __all__ = ["cusum", "dead_zone", "ThresholdEstimate", "threshold_for_rate", "first_alarms",
-           "siegmund_arl", "per_run_probability"]
+           "siegmund_arl", "fluid_delay", "per_run_probability"]
 
 
 def _positive(name, value):
@@ -95,6 +95,46 @@ def siegmund_arl(mean: float, drift: float, threshold: float) -> float:
     if abs(d) < 1e-12:
         return b * b
     return (math.exp(-2 * d * b) + 2 * d * b - 1) / (2 * d * d)
+
+
+def fluid_delay(z_fault, drift: float, threshold: float, dt: float, *, noise_std: float = 0.0,
+                bound=0.0, start: int = 0) -> float:
+    """Seconds from sample ``start`` until the mean path of the rectified CUSUM (drift
+    ``drift``, sums from ``start``) of ``x = dz(z_fault + n, bound)`` exceeds ``threshold``;
+    ``inf`` if it never does.  ``z_fault`` (nt,): the noise-free post-filtered fault response;
+    ``n``: Gaussian with standard deviation ``noise_std`` per sample (0: noise-free);
+    ``bound``: the dead zone's width, a number or (nt,) (:func:`dead_zone`; 0: none), so that
+    ``max(x, 0) = max(z - b, 0)``.
+
+    The first-order ("fluid") prediction of the detection delay: once the sum is large
+    against its fluctuations it follows ``sum_k (E max(z_k, 0) - drift) dt`` (positive
+    side; the negative side likewise), with ``E max(z, 0) = mu Phi(mu / s) + s phi(mu / s)``
+    for ``z ~ N(mu, s^2)``.  For a noise-free step of height ``nu > drift`` it is
+    ``ceil(h / ((nu - drift) dt)) dt``, the leading term ``h / d`` of Siegmund's
+    approximation (:func:`siegmund_arl`, Siegmund 1985 eq. 2.58) for large ``h``; for a
+    lagged fault response it adds the time the response needs to rise above the drift.
+    It ignores the sum's reflections at 0 before the fault, so it is an estimate of the
+    median delay, not a bound.
+    """
+    from scipy.stats import norm
+
+    z = np.asarray(z_fault, dtype=float)
+    if z.ndim != 1 or not 0 <= start < z.size:
+        raise InputError(f"z_fault must be one signal (nt,) with 0 <= start < nt, got shape {z.shape}, start {start}")
+    _positive("threshold", threshold)
+    if not (np.isfinite(noise_std) and noise_std >= 0):
+        raise InputError(f"noise_std must be finite and >= 0, got {noise_std}")
+    b = np.broadcast_to(np.asarray(bound, dtype=float), z.shape)[start:]
+    z = z[start:]
+
+    def rectified_mean(mu):
+        if noise_std == 0:
+            return np.maximum(mu, 0.0)
+        return mu * norm.cdf(mu / noise_std) + noise_std * norm.pdf(mu / noise_std)
+
+    path = np.maximum(_lindley((rectified_mean(z - b) - drift) * dt), _lindley((rectified_mean(-z - b) - drift) * dt))
+    crossed = np.flatnonzero(path > threshold)
+    return float(crossed[0] + 1) * dt if crossed.size else math.inf
 
 
 def per_run_probability(alarms_per_hour: float, run_seconds: float) -> float:

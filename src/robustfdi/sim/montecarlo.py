@@ -167,8 +167,8 @@ def calibrate(setup: FdiMonteCarlo, logic: DecisionLogic, *, n_runs: int, alarms
     :func:`per_run_probability` of the hourly rate, split equally over the m residuals (Bonferroni); each
     residual's threshold is :func:`threshold_for_rate` of its fault-free peaks
     (``tail_count``, ``max_extrapolation`` as there; too few runs raise
-    ``InsufficientRunsError``).  ``drift_sigmas``: if given, each drift becomes
-    ``min(logic.drift_i, drift_sigmas * sigma_i)`` with ``sigma_i`` the std of the
+    ``InsufficientRunsError``).  ``drift_sigmas`` (a number, or one per residual): if given, each
+    drift becomes ``min(logic.drift_i, drift_sigmas_i * sigma_i)`` with ``sigma_i`` the std of the
     post-filtered fault-free residual in the first ``chunk_runs`` runs (the runs are
     simulated ``chunk_runs`` at a time), so that the statistic has a tail to fit
     whatever the filter's noise level.
@@ -192,18 +192,22 @@ def calibrate(setup: FdiMonteCarlo, logic: DecisionLogic, *, n_runs: int, alarms
     m = setup.residual_count
     if n_runs < 1:
         raise InputError(f"n_runs must be positive, got {n_runs}")
-    if drift_sigmas is not None and not (np.isfinite(drift_sigmas) and drift_sigmas > 0):
-        raise InputError(f"drift_sigmas must be positive and finite, got {drift_sigmas}")
+    if drift_sigmas is not None:
+        sigmas = np.asarray(drift_sigmas, dtype=float)
+        if sigmas.shape not in ((), (m,)) or not np.all(np.isfinite(sigmas) & (sigmas > 0)):
+            raise InputError(f"drift_sigmas must be positive and finite, one for all or one per residual ({m}), "
+                             f"got {drift_sigmas}")
+        drift_sigmas = float(sigmas) if sigmas.ndim == 0 else sigmas.tolist()
     rng = np.random.default_rng(seed)
     start = int(round(settle_time / setup.dt))
     drift = np.asarray(logic.drift, dtype=float)
-    peaks, probe = [], None
+    peaks, probe, sigma = [], None, None
     for begin in range(0, n_runs, chunk_runs):
         r, u = setup.runs(min(chunk_runs, n_runs - begin), rng)
         if probe is None:                 # the drifts come from the first chunk's noise level
+            sigma = logic.post_filter(r)[:, :, start:].std(axis=(0, 2))
             if drift_sigmas is not None:
-                sigma = logic.post_filter(r)[:, :, start:].std(axis=(0, 2))
-                drift = np.minimum(drift, drift_sigmas * sigma)
+                drift = np.minimum(drift, np.asarray(drift_sigmas) * sigma)
             probe = DecisionLogic(logic.residuals, logic.dt, logic.time_constant,
                                   tuple(float(d) for d in drift), (1.0,) * m, logic.delta_bound)
             dominating = DecisionLogic(logic.residuals, logic.dt, logic.time_constant, probe.drift, (1.0,) * m)
@@ -212,6 +216,7 @@ def calibrate(setup: FdiMonteCarlo, logic: DecisionLogic, *, n_runs: int, alarms
     estimates = [threshold_for_rate(peaks[:, i], p / m, tail_count=tail_count,
                                     max_extrapolation=max_extrapolation) for i in range(m)]
     calibration = {"alarms_per_hour": alarms_per_hour, "run_seconds": run_seconds, "drift_sigmas": drift_sigmas,
+                   "post_filtered_std": sigma.tolist(),
                    "per_run_probability": p, "n_runs": n_runs,
                    "peaks_of": "the statistic without the dead zone on noise-only runs (it bounds the dead-zoned "
                                "statistic pathwise under every admissible Delta)", "seed": seed, "settle_time": settle_time,

@@ -4,14 +4,15 @@ On the paper's scenario (40 s, the pilot's 1 deg/s doublet, sensor noise W_n and
 W_dist gust, :mod:`robustfdi.sim.montecarlo`) this
 
 1. builds the :class:`robustfdi.fdi.decision.DecisionLogic` of the study's filter:
-   post-filter time constant :data:`POST_FILTER_S`, CUSUM drifts :data:`DRIFT` capped at
+   post-filter time constants :data:`POST_FILTER_S`, CUSUM drifts :data:`DRIFT` capped at
    :data:`DRIFT_SIGMAS` noise standard deviations, and the
    uncertainty-adaptive dead zone of :mod:`robustfdi.fdi.guaranteed`;
 2. sets its thresholds from the preset's ``[fdi] monte_carlo_runs`` fault-free runs
    for the per-run false-alarm probability ``[fdi] false_alarm_rate`` (reported also
    as alarms per flight hour);
 3. measures false alarms, detection, isolation and delays of the paper's faults on
-   fresh seeds, and the ROC (thresholds scaled 0.3x-5x): :func:`plot_roc`;
+   fresh seeds, and the ROC (thresholds scaled 0.3x-5x): :func:`plot_roc`; and predicts the
+   median delays from the statistic's mean path (:func:`fluid_delays`);
 4. computes the smallest elevator step and q-sensor doublet guaranteed to be detected
    for every admissible Delta (:func:`robustfdi.sim.uncertainty.guaranteed_fault_size`,
    noise bounds from the same number of runs).
@@ -31,20 +32,26 @@ import numpy as np
 from robustfdi.errors import InsufficientRunsError
 from robustfdi.fdi.decision import DecisionLogic
 from robustfdi.fdi.guaranteed import DeltaBound
+from robustfdi.fdi.sequential import fluid_delay
 from robustfdi.sim.montecarlo import FaultCase, FdiMonteCarlo, calibrate, evaluate, fdi_loop, uncertainty_maps
 from robustfdi.sim.scenarios import PiecewiseConstant, step
 from robustfdi.sim.uncertainty import guaranteed_fault_size, uncertainty_gain
 from robustfdi.study import figures as figs
 
-#: Post-filter time constant, s: trades the residual noise (falls as 1/sqrt(tau)) against delay.
-#: 0.3 s for the noise-optimal filter (docs/VALIDATION.md: 0.5 s adds 0.1-0.2 s of delay, 0.2 s gains < 0.1 s).
-POST_FILTER_S = 0.3
+#: Post-filter time constants (elevator, q residual), s: each trades the residual noise against delay.
+#: Elevator 0.3 s (docs/VALIDATION.md: 0.5 s adds 0.1-0.2 s of delay, 0.2 s gains < 0.1 s). The q residual's
+#: own (3/(s+3))^2 fault response already smooths its noise, and its delay is that lag plus the
+#: post-filter's: 0.1 s with 3 sigma gives the paper's doublet a median / worst delay of 0.89 / 1.38 s
+#: (0.3 s with 2 sigma: 1.19 / 1.52 s; benchmarks/bench_montecarlo.py). 0.05 s gains 0.05 s but puts the
+#: guaranteed doublet size above the paper's 0.2 deg/s (docs/notes/qdelay.md).
+POST_FILTER_S = (0.3, 0.1)
 #: Largest CUSUM drifts (deg, deg/s): Page's nu/2 for the paper's 0.2 deg/s q fault; for the 1 deg
 #: elevator step 0.3 < nu/2 leaves room for the uncertainty dead zone the fault's own command opens.
 DRIFT = (0.3, 0.1)
-#: The drifts are at most this many post-filtered noise standard deviations (calibrate's drift_sigmas):
-#: with more (4 for the noise-optimal filter) the fault-free statistic stays at 0 in 1000 runs, no tail to fit.
-DRIFT_SIGMAS = 2.0
+#: The drifts are at most this many post-filtered noise standard deviations (calibrate's drift_sigmas,
+#: elevator and q): with more (4 at 0.3 s) the fault-free statistic stays at 0 in most runs and the
+#: threshold's tail fit has too few positive peaks (the study's 20 runs need 5).
+DRIFT_SIGMAS = (2.0, 3.0)
 #: Smallest number of largest peaks in the tail fit of the thresholds.
 MIN_TAIL_COUNT = 5
 
@@ -59,7 +66,7 @@ def paper_fault_cases(faults_scenario) -> list[FaultCase]:
 def decision_logic(components, plant, dt: float) -> DecisionLogic:
     """The study's decision logic (thresholds still to calibrate) for the loop's filter."""
     residual_map, uncertainty_input = uncertainty_maps(components, plant.weights["W_r"])
-    bound = DeltaBound.from_systems(residual_map, uncertainty_input, dt, math.exp(-dt / POST_FILTER_S))
+    bound = DeltaBound.from_systems(residual_map, uncertainty_input, dt, [math.exp(-dt / tau) for tau in POST_FILTER_S])
     return DecisionLogic(tuple(components.residual_names), dt, POST_FILTER_S, DRIFT,
                          (1.0,) * len(components.residual_names), bound)
 
@@ -91,12 +98,31 @@ def fdi_statistics(plant, components, scenarios, noise, settings, out_dir: Path)
                   {"error": f"||T_vd||_inf = {gain:.4g} >= 1: the loop is not robustly stable by small gain, "
                             "so no fault size is guaranteed for every admissible Delta"})
     record = {"decision_logic": logic.to_dict(), "target_per_run_probability": p,
-              "target_alarms_per_hour": per_hour, **result.to_dict(), "uncertainty_loop_gain": gain,
+              "target_alarms_per_hour": per_hour, **result.to_dict(),
+              "fluid_median_delays": fluid_delays(setup, logic, cases), "uncertainty_loop_gain": gain,
               "guaranteed": guaranteed}
     path = plot_roc(result.roc, [c.name for c in cases], Path(out_dir) / "fdi_roc.png")
     caption = (f"ROC of the decision logic ({n_runs} runs per point): detection rate and median delay "
                "against the false-alarm rate, thresholds scaled 0.3x-5x")
     return record, {"fdi_roc": (path, caption)}
+
+
+def fluid_delays(setup: FdiMonteCarlo, logic: DecisionLogic, cases) -> dict:
+    """Predicted median delay (s) of each fault case: :func:`robustfdi.fdi.sequential.fluid_delay` of
+    its noise-free post-filtered response on its residual, with the calibration's post-filtered noise
+    std and the dead zone of the noise-free command (``inf`` if the mean path never crosses)."""
+    quiet = FdiMonteCarlo(setup.system, setup.t_final, setup.dt, (0.0, 0.0, 0.0), 0.0, setup.command)
+    sigma = logic.calibration.get("post_filtered_std")
+    delays = {}
+    for case in cases:
+        r, u = quiet.runs(1, np.random.default_rng(0), elevator_fault=case.elevator_fault, q_fault=case.q_fault)
+        i = case.residual
+        bound = logic.bound(u)
+        delays[case.name] = fluid_delay(logic.post_filter(r)[0, i], logic.drift[i], logic.thresholds[i], logic.dt,
+                                        noise_std=0.0 if sigma is None else sigma[i],
+                                        bound=bound[0, i] if np.ndim(bound) else 0.0,
+                                        start=int(round(case.onset / setup.dt)))
+    return delays
 
 
 def guaranteed_sizes(setup, logic, faults_scenario, n_noise_runs: int):
