@@ -48,8 +48,8 @@ class DecisionLogic:
 
     ``residuals``: names (in the filter's output order); ``dt``: sample time (s);
     ``time_constant``: post-filter tau (s), a number (every residual) or a tuple (one per
-    residual: a fast one where the residual's fault must be seen quickly); ``drift``: CUSUM drifts kappa_i (residual
-    units); ``thresholds``: h_i (residual units x s); ``delta_bound``: the
+    residual: a fast one where the residual's fault must be seen quickly); ``drift``: CUSUM
+    drifts kappa_i (residual units); ``thresholds``: h_i (residual units x s); ``delta_bound``: the
     uncertainty-adaptive part or None; ``calibration``: how the thresholds were set
     (target alarms per hour, runs, seeds, per-residual tail estimates; JSON data).
     """
@@ -142,9 +142,11 @@ class DecisionLogic:
 
     def to_dict(self) -> dict:
         return {"residuals": list(self.residuals), "dt": self.dt,
-                "post_filter": {"type": "first_order_lowpass", "time_constant": _json_number_or_list(self.time_constant),
+                "post_filter": {"type": "first_order_lowpass",
+                                "time_constant": _json_number_or_list(self.time_constant),
                                 "pole": _json_number_or_list(self.pole),
-                                "equation": "z[k] = pole*z[k-1] + (1-pole)*r[k], z[-1] = 0 (pole per residual if a list)"},
+                                "equation": "z[k] = pole*z[k-1] + (1-pole)*r[k], z[-1] = 0 "
+                                            "(pole per residual if a list)"},
                 "statistic": {"type": "rectified_two_sided_cusum", "drift": list(self.drift),
                               "equation": "S+[k] = max(0, S+[k-1] + (max(x,0) - drift)*dt), "
                                           "S-[k] = max(0, S-[k-1] + (max(-x,0) - drift)*dt), "
@@ -162,9 +164,9 @@ class DecisionLogic:
         bound = record.get("adaptive_threshold")
         tau = record["post_filter"]["time_constant"]
         return cls(tuple(record["residuals"]), float(record["dt"]),
-                   float(tau) if np.isscalar(tau) else tuple(float(t) for t in tau), tuple(record["statistic"]["drift"]),
-                   tuple(record["thresholds"]), None if bound is None else DeltaBound.from_dict(bound),
-                   dict(record.get("calibration", {})))
+                   float(tau) if np.isscalar(tau) else tuple(float(t) for t in tau),
+                   tuple(record["statistic"]["drift"]), tuple(record["thresholds"]),
+                   None if bound is None else DeltaBound.from_dict(bound), dict(record.get("calibration", {})))
 
 
 def _json_number_or_list(value):

@@ -167,11 +167,11 @@ def calibrate(setup: FdiMonteCarlo, logic: DecisionLogic, *, n_runs: int, alarms
     :func:`per_run_probability` of the hourly rate, split equally over the m residuals (Bonferroni); each
     residual's threshold is :func:`threshold_for_rate` of its fault-free peaks
     (``tail_count``, ``max_extrapolation`` as there; too few runs raise
-    ``InsufficientRunsError``).  ``drift_sigmas`` (a number, or one per residual): if given, each
-    drift becomes ``min(logic.drift_i, drift_sigmas_i * sigma_i)`` with ``sigma_i`` the std of the
+    ``InsufficientRunsError``).  ``drift_sigmas``: if given, each drift becomes
+    ``min(logic.drift_i, drift_sigmas * sigma_i)`` with ``sigma_i`` the std of the
     post-filtered fault-free residual in the first ``chunk_runs`` runs (the runs are
     simulated ``chunk_runs`` at a time), so that the statistic has a tail to fit
-    whatever the filter's noise level.
+    whatever the filter's noise level (the calibration record keeps ``post_filtered_std``).
 
     With an uncertainty dead zone (``logic.delta_bound``) the peaks are those of the
     same statistic *without* it on the noise-only runs: by :func:`robustfdi.fdi.sequential.dead_zone`
@@ -192,12 +192,8 @@ def calibrate(setup: FdiMonteCarlo, logic: DecisionLogic, *, n_runs: int, alarms
     m = setup.residual_count
     if n_runs < 1:
         raise InputError(f"n_runs must be positive, got {n_runs}")
-    if drift_sigmas is not None:
-        sigmas = np.asarray(drift_sigmas, dtype=float)
-        if sigmas.shape not in ((), (m,)) or not np.all(np.isfinite(sigmas) & (sigmas > 0)):
-            raise InputError(f"drift_sigmas must be positive and finite, one for all or one per residual ({m}), "
-                             f"got {drift_sigmas}")
-        drift_sigmas = float(sigmas) if sigmas.ndim == 0 else sigmas.tolist()
+    if drift_sigmas is not None and not (np.isfinite(drift_sigmas) and drift_sigmas > 0):
+        raise InputError(f"drift_sigmas must be positive and finite, got {drift_sigmas}")
     rng = np.random.default_rng(seed)
     start = int(round(settle_time / setup.dt))
     drift = np.asarray(logic.drift, dtype=float)
@@ -207,7 +203,7 @@ def calibrate(setup: FdiMonteCarlo, logic: DecisionLogic, *, n_runs: int, alarms
         if probe is None:                 # the drifts come from the first chunk's noise level
             sigma = logic.post_filter(r)[:, :, start:].std(axis=(0, 2))
             if drift_sigmas is not None:
-                drift = np.minimum(drift, np.asarray(drift_sigmas) * sigma)
+                drift = np.minimum(drift, drift_sigmas * sigma)
             probe = DecisionLogic(logic.residuals, logic.dt, logic.time_constant,
                                   tuple(float(d) for d in drift), (1.0,) * m, logic.delta_bound)
             dominating = DecisionLogic(logic.residuals, logic.dt, logic.time_constant, probe.drift, (1.0,) * m)
