@@ -41,15 +41,16 @@ from robustfdi.study import figures as figs
 #: Post-filter time constants (elevator, q residual), s: each trades the residual noise against delay.
 #: Elevator 0.3 s (docs/VALIDATION.md: 0.5 s adds 0.1-0.2 s of delay, 0.2 s gains < 0.1 s). The q residual's
 #: own (3/(s+3))^2 fault response already smooths its noise and its delay is that lag plus the
-#: post-filter's: at 0.05 s the paper's doublet is detected with a median delay under 1 s (0.3 s: 1.19 s;
-#: measured in docs/notes/qdelay.md); 0.03 s gains 0.03 s but raises the guaranteed doublet size to 0.19 deg/s.
+#: post-filter's: at 0.05 s the paper's doublet has a median / worst delay of 0.92 / 1.33 s (0.3 s: 1.19 /
+#: 1.52 s; benchmarks/bench_montecarlo.py, docs/notes/qdelay.md); 0.03 s gains 0.03 s but raises the
+#: guaranteed doublet size from 0.18 to 0.19 deg/s (0.12 at 0.3 s).
 POST_FILTER_S = (0.3, 0.05)
 #: Largest CUSUM drifts (deg, deg/s): Page's nu/2 for the paper's 0.2 deg/s q fault; for the 1 deg
 #: elevator step 0.3 < nu/2 leaves room for the uncertainty dead zone the fault's own command opens.
 DRIFT = (0.3, 0.1)
 #: The drifts are at most this many post-filtered noise standard deviations (calibrate's drift_sigmas):
 #: with more the fault-free statistic stays at 0 in many runs (4 at 0.3 s: in nearly all), and the
-#: threshold's tail fit on the study's 20 runs gets few positive peaks (3 at 0.05-0.1 s on the q residual:
+#: threshold's tail fit on the study's 20 runs gets few positive peaks (3 at 0.1 s on the q residual:
 #: a false alarm in the seeded study's 20 fresh runs).
 DRIFT_SIGMAS = 2.0
 #: Smallest number of largest peaks in the tail fit of the thresholds.
