@@ -188,6 +188,8 @@ def test_fdi_statistics_on_the_noise_optimal_filter(study):
     for fault in stats["faults"]:
         assert fault["detection_rate"] == 1.0 and fault["isolation_rate"] == 1.0, fault
         assert fault["median_delay"] <= 1.0 and fault["max_delay"] <= 2.0, fault
+        # the statistic's mean path predicts the median (full size: within 0.02 s; 20 runs: sampling spread)
+        assert abs(stats["fluid_median_delays"][fault["name"]] - fault["median_delay"]) <= 0.1, fault
     r = np.zeros((2, 4001))
     r[0, 2000:] = 1.0                                    # a clean 1-deg elevator residual step at 20 s
     index, isolated = run_decision_record(logic, r, np.zeros(4001))
