@@ -1,6 +1,6 @@
 """How close can an exact elevator residual get to its Kalman bound with sensor noise only (issue 9)?
 
-    PYTHONPATH=src python3 benchmarks/bench_elevator_parity.py [--poles 5] [--evaluations 800]
+    PYTHONPATH=src python3 benchmarks/bench_elevator_parity.py [--poles 5] [--evaluations 1500]
 
 Every filter with the same response as the noise-optimal elevator residual ``r_e`` to both
 faults and to the command is ``r_e + Q(s) p`` with ``p = M(s) y`` the parity signal that
@@ -109,7 +109,7 @@ def constrained(noise, parity, n_poles, evaluations):
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--poles", type=int, default=5)
-    parser.add_argument("--evaluations", type=int, default=800)
+    parser.add_argument("--evaluations", type=int, default=1500)
     args = parser.parse_args()
     airframe = linearize(trim(vt=502), gust=True)
     model = pitch_axis_noise_model(airframe, gust_intensity=0.0)
