@@ -212,7 +212,7 @@ def calibrate(setup: FdiMonteCarlo, logic: DecisionLogic, *, n_runs: int, alarms
     ``min(logic.drift_i, drift_sigmas * sigma_i)`` with ``sigma_i`` the std of the
     post-filtered fault-free residual in the first ``chunk_runs`` runs (the runs are
     simulated ``chunk_runs`` at a time), so that the statistic has a tail to fit
-    whatever the filter's noise level.
+    whatever the filter's noise level (the calibration record keeps ``post_filtered_std``).
 
     With an uncertainty dead zone (``logic.delta_bound``) the peaks are those of the
     same statistic *without* it on the noise-only runs: by :func:`robustfdi.fdi.sequential.dead_zone`
@@ -238,12 +238,12 @@ def calibrate(setup: FdiMonteCarlo, logic: DecisionLogic, *, n_runs: int, alarms
     rng = np.random.default_rng(seed)
     start = int(round(settle_time / setup.dt))
     drift = np.asarray(logic.drift, dtype=float)
-    peaks, probe = [], None
+    peaks, probe, sigma = [], None, None
     for begin in range(0, n_runs, chunk_runs):
         r, u = setup.runs(min(chunk_runs, n_runs - begin), rng)
         if probe is None:                 # the drifts come from the first chunk's noise level
+            sigma = logic.post_filter(r)[:, :, start:].std(axis=(0, 2))
             if drift_sigmas is not None:
-                sigma = logic.post_filter(r)[:, :, start:].std(axis=(0, 2))
                 drift = np.minimum(drift, drift_sigmas * sigma)
             probe = DecisionLogic(logic.residuals, logic.dt, logic.time_constant,
                                   tuple(float(d) for d in drift), (1.0,) * m, logic.delta_bound)
@@ -253,6 +253,7 @@ def calibrate(setup: FdiMonteCarlo, logic: DecisionLogic, *, n_runs: int, alarms
     estimates = [threshold_for_rate(peaks[:, i], p / m, tail_count=tail_count,
                                     max_extrapolation=max_extrapolation) for i in range(m)]
     calibration = {"alarms_per_hour": alarms_per_hour, "run_seconds": run_seconds, "drift_sigmas": drift_sigmas,
+                   "post_filtered_std": sigma.tolist(),
                    "per_run_probability": p, "n_runs": n_runs,
                    "peaks_of": "the statistic without the dead zone on noise-only runs (it bounds the dead-zoned "
                                "statistic pathwise under every admissible Delta)", "seed": seed, "settle_time": settle_time,
