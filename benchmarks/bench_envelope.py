@@ -1,20 +1,27 @@
 """Benchmark: envelope throughput at a fixed controller, on 1 and 2 Dask workers, 24 / 96 / 384 points.
 
-    python benchmarks/bench_envelope.py [--sizes 24,96,384] [--workers 1,2] [--repeat N] [--point-design]
+    python benchmarks/bench_envelope.py [--sizes 24,96,384] [--workers 1,2] [--repeat N]
+                                        [--point-design] [--points-per-task auto] [--compare 6]
 
-Each run is a fresh in-memory sweep (no output folder, nothing resumed) on a new loopback
-LocalCluster.  The per-point work is trim -> linearize -> generalized plant -> closed loop
-with the design-point H-infinity controller -> RS/NP/RP mu bounds and their H-infinity
-cross-checks; the point designs and the detection filters are off (``--point-design``
-adds the point designs, timed separately per point).  The design-point synthesis runs
-once per sweep, before the points, and is not counted.
+Per-point work: trim -> linearize -> generalized plant -> closed loop with the design-point
+H-infinity controller -> RS/NP/RP mu bounds with their H-infinity certificates
+(:mod:`robustfdi.study.envelope_robustness`); the detection filters are off, the point
+designs too unless ``--point-design`` (then timed apart: they are not part of the
+fixed-controller rate).  The design-point synthesis runs once per sweep and is not counted.
 
-Printed per run: wall time of the campaign (cluster start-up and the points), points per second, points per
-second per worker, the mean time one point takes inside its worker (1 / that is the
-per-core rate without scheduling overhead) with its split into the steps, and whether the
-numbers equal the first run's (they must: results do not depend on the worker count).
-Grids: 24 = 6 Mach x 4 altitudes (Mach 0.3-0.8, 0-30000 ft), 96 = 12 x 8, 384 = 24 x 16
-over the same ranges.  On a shared machine take the minimum of repeats.
+For each worker count one loopback LocalCluster is started (its start-up is printed, not
+counted) and each sweep runs on it in memory (no output folder, nothing resumed).  Printed
+per sweep: wall time, points per second and per second per worker, the mean CPU time of a
+point inside its worker (1 / that is the per-core rate without scheduling) with its split
+into the stages, the scheduling cost per point (workers x wall - the points' own wall time,
+over the points), and whether the numbers equal the first sweep's (they must: results do not
+depend on the worker count or the batching).  Then the cost ladder 24 -> 96 -> 384.
+
+``--compare N``: in this process, the fixed-design analysis of N grid points by this
+release's code against the first release's path (``mu_analysis`` on a 60-point grid refined
+to 1e-3 decades, as its ``MU_OPTIONS``, plus the same three H-infinity norms), CPU time
+ratio and the largest relative difference of the peaks.  On a shared machine take the
+minimum of repeats, and read ratios measured in the same run.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ import time
 
 import numpy as np
 
+from robustfdi.study.blas import set_single_threaded_blas
 from robustfdi.study.envelope import run_envelope
 
 GRIDS = {24: (6, 4), 96: (12, 8), 384: (24, 16)}
@@ -44,59 +52,141 @@ def _numbers(result) -> list:
     return values
 
 
-def _step_means(result) -> dict:
-    steps: dict[str, list] = {}
+def _stage_means(result) -> dict:
+    stages: dict[str, list] = {}
     for record in result.points:
-        for step, seconds in (record.get("timings_s") or {}).items():
-            steps.setdefault(step, []).append(seconds)
-    return {step: float(np.mean(v)) for step, v in steps.items()}
+        for stage, seconds in (record.get("cpu_s") or {}).items():
+            if stage != "fixed_design.hinf":     # the sum of its stages, listed apart
+                stages.setdefault(stage.replace("fixed_design.hinf.", ""), []).append(seconds)
+    return {stage: float(np.mean(v)) for stage, v in stages.items()}
+
+
+def _sweep(points, client, workers, args):
+    machs, altitudes = _grid(points)
+    started = time.perf_counter()
+    result = run_envelope("paper", machs, altitudes, scheduler=client, figures=False, fdi=False,
+                          point_design=args.point_design, points_per_task=args.points_per_task)
+    whole = time.perf_counter() - started
+    wall = result.summary["timing"]["campaign_wall_s"]
+    cpu = [r["cpu_seconds"] for r in result.points]
+    inside = [r["seconds"] for r in result.points]
+    fixed_cpu = [r["cpu_seconds"] - (r.get("cpu_s") or {}).get("point_design", 0.0) for r in result.points]
+    return {"wall": wall, "whole": whole, "rate": len(result.points) / wall, "cpu": float(np.mean(cpu)),
+            "fixed_cpu": float(np.mean(fixed_cpu)), "stages": _stage_means(result),
+            "scheduling": (workers * wall - sum(inside)) / len(result.points), "numbers": _numbers(result)}
+
+
+def _compare(count: int) -> None:
+    from robustfdi.preset import load_preset
+    from robustfdi.robust.mu import mu_analysis
+    from robustfdi.robust.norms import hinf_norm, lft_lower
+    from robustfdi.robust.plant import generalized_plant, split_closed_loop
+    from robustfdi.aircraft import linearize
+    from robustfdi.study.envelope_design import design_point
+    from robustfdi.study.envelope_point import ss_from_dict, trim_at
+    from robustfdi.study.envelope_robustness import fixed_design
+
+    preset = load_preset("paper")
+    K = ss_from_dict(design_point(preset, False, None, "bench", None)["controllers"]["hinf"])
+    machs, altitudes = _grid(24)
+    flights = [(m, h) for m in machs for h in altitudes][::max(1, 24 // count)][:count]
+    plants = []
+    for mach, altitude in flights:
+        tp = trim_at({"mach": mach, "altitude_ft": altitude, "xcg": preset["trim"]["xcg"], "gamma_deg": 0.0})
+        plants.append(generalized_plant(linearize(tp, gust=True), preset["plant"], trim_point=tp, preset=preset))
+
+    def first_release(plant):
+        closed = lft_lower(plant.P, K, plant.nmeas, plant.ncon)
+        if np.linalg.eigvals(closed.A).real.max() >= 0:
+            return None
+        analysis = mu_analysis(closed, [list(b) for b in plant.blocks], grid_points=60, peak_xtol=1e-3)
+        m11, _, _, m22 = split_closed_loop(plant, closed)
+        [hinf_norm(s) for s in (closed, m11, m22)]
+        return {"RS": analysis.rs_peak, "NP": analysis.np_peak, "RP": analysis.rp_peak}
+
+    def this_release(plant):
+        return fixed_design(plant, K, stability_margin=1e-9, check_rtol=1e-6)
+
+    best = {}
+    for _ in range(3):
+        for name, function in (("first", first_release), ("this", this_release)):
+            t0 = time.process_time()
+            out = [function(p) for p in plants]
+            best[name] = min(best.get(name, np.inf), (time.process_time() - t0) / len(plants))
+            best[name + "_out"] = out
+    worst = 0.0
+    for old, new in zip(best["first_out"], best["this_out"]):
+        if old is None:
+            continue
+        for peak in ("RS", "NP", "RP"):
+            for bound in ("upper", "lower"):
+                reference = getattr(old[peak], bound)
+                worst = max(worst, abs(new[peak][bound] - reference) / reference)
+    print(f"fixed design, {len(plants)} points in this process (CPU, best of 3): first release "
+          f"{best['first'] * 1e3:.1f} ms, this release {best['this'] * 1e3:.1f} ms per point: "
+          f"{best['first'] / best['this']:.2f}x; largest relative difference of the RS/NP/RP bounds {worst:.1e}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="24,96,384", help="grid sizes (24, 96, 384)")
     parser.add_argument("--workers", default="1,2", help="comma-separated worker counts (default 1,2)")
-    parser.add_argument("--repeat", type=int, default=1, help="runs per size and worker count (best is reported)")
+    parser.add_argument("--repeat", type=int, default=1, help="sweeps per size and worker count (best is reported)")
     parser.add_argument("--point-design", action="store_true", help="also run the point designs (timed apart)")
+    parser.add_argument("--points-per-task", default="auto", help="grid points per Dask task (default auto)")
+    parser.add_argument("--compare", type=int, default=6, help="points of the in-process comparison (0: none)")
     args = parser.parse_args()
+    if args.points_per_task != "auto":
+        args.points_per_task = int(args.points_per_task)
+    set_single_threaded_blas()
     sizes = [int(n) for n in args.sizes.split(",")]
     counts = [int(n) for n in args.workers.split(",")]
     print(f"paper preset, fixed design-point H-inf controller; {os.cpu_count()} CPUs, load average "
-          f"{os.getloadavg()[0]:.1f} at start")
-    table = {}
-    for points in sizes:
-        machs, altitudes = _grid(points)
-        reference = None
-        for workers in counts:
-            for run in range(args.repeat):
-                started = time.perf_counter()
-                result = run_envelope("paper", machs, altitudes, workers=workers, figures=False, fdi=False,
-                                      point_design=args.point_design)
-                whole = time.perf_counter() - started
-                total = result.summary["timing"]["campaign_wall_s"]   # cluster start + the points
-                numbers = _numbers(result)
-                reference = reference or numbers
-                same = numbers == reference
-                steps = _step_means(result)
-                inside = result.summary["timing"]["per_point_mean_s"]
-                rate = len(result.points) / total
-                print(f"{points:4d} points, {workers} worker(s), run {run + 1}: {total:7.2f} s "
-                      f"({rate:.2f} points/s, {rate / workers:.2f} per worker), mean {inside:.3f} s inside a "
-                      f"worker ({1 / inside:.2f} points/s/core); steps {', '.join(f'{k} {v:.3f}' for k, v in steps.items())}"
-                      f"; identical numbers: {same}  [{whole:.1f} s with the design point]")
-                if not same:
-                    raise SystemExit("the sweep gave different numbers for different worker counts")
-                key = (points, workers)
-                table[key] = min(table.get(key, total), total)
-    print("\nbest wall times (s): " + "; ".join(f"{p} points x {w} worker(s): {t:.1f}" for (p, w), t in table.items()))
+          f"{os.getloadavg()[0]:.1f} at start (the machine is shared: absolute times are noisy)")
+    if args.compare:
+        _compare(args.compare)
+    from distributed import Client
+
+    from robustfdi.study.campaign import local_cluster
+
+    table, references = {}, {}
     for workers in counts:
-        ladder = [table[(p, workers)] for p in sizes if (p, workers) in table]
-        if len(ladder) > 1:
-            print(f"{workers} worker(s): cost ratio " + ", ".join(
-                f"{sizes[k + 1]}/{sizes[k]} points = {ladder[k + 1] / ladder[k]:.2f}" for k in range(len(ladder) - 1)))
+        started = time.perf_counter()
+        cluster = local_cluster(workers)
+        client = Client(cluster)
+        print(f"\n{workers} worker(s): LocalCluster started in {time.perf_counter() - started:.1f} s (not counted)")
+        try:
+            for points in sizes:
+                for run in range(args.repeat):
+                    sweep = _sweep(points, client, workers, args)
+                    references.setdefault(points, sweep["numbers"])
+                    same = sweep["numbers"] == references[points]
+                    print(f"{points:4d} points, {workers} worker(s), run {run + 1}: {sweep['wall']:6.2f} s "
+                          f"({sweep['rate']:.2f} points/s, {sweep['rate'] / workers:.2f} per worker); CPU per point "
+                          f"{sweep['cpu'] * 1e3:.1f} ms, fixed-controller work {sweep['fixed_cpu'] * 1e3:.1f} ms "
+                          f"({1 / sweep['fixed_cpu']:.1f} points/s/core); scheduling {sweep['scheduling'] * 1e3:.1f} "
+                          f"ms/point; identical numbers: {same}")
+                    print("      CPU ms per point by stage: " + ", ".join(
+                        f"{k} {v * 1e3:.2f}" for k, v in sweep["stages"].items()))
+                    if not same:
+                        raise SystemExit("the sweep gave different numbers for different worker counts")
+                    key = (points, workers)
+                    if key not in table or sweep["wall"] < table[key]["wall"]:
+                        table[key] = sweep
+        finally:
+            client.close()
+            cluster.close()
+    print("\nbest: " + "; ".join(f"{p} points x {w} worker(s): {s['wall']:.2f} s, {s['rate'] / w:.2f} points/s "
+                                  f"per worker, {1 / s['fixed_cpu']:.1f} points/s/core inside"
+                                  for (p, w), s in table.items()))
+    for workers in counts:
+        ladder = [(p, table[(p, workers)]) for p in sizes if (p, workers) in table]
+        for (p0, s0), (p1, s1) in zip(ladder, ladder[1:]):
+            print(f"{workers} worker(s): {p1}/{p0} points: wall x{s1['wall'] / s0['wall']:.2f}, CPU per point "
+                  f"x{s1['cpu'] / s0['cpu']:.2f} (points x{p1 / p0:.0f})")
     for points in sizes:
         if (points, 1) in table and (points, 2) in table:
-            print(f"{points} points: speed-up of 2 workers over 1: {table[(points, 1)] / table[(points, 2)]:.2f}x")
+            print(f"{points} points: speed-up of 2 workers over 1: {table[(points, 1)]['wall'] / table[(points, 2)]['wall']:.2f}x")
 
 
 if __name__ == "__main__":

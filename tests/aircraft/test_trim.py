@@ -86,3 +86,36 @@ def test_trim_either_converges_within_limits_or_raises_trim_error(mach, altitude
     assert point.residual < 1e-10
     assert 0.0 <= point.throttle <= 1.0 and abs(point.elevator_deg) <= 25.0
     assert math.isclose(point.theta_rad, point.alpha_rad + math.radians(gamma), rel_tol=1e-12, abs_tol=1e-15)
+
+
+@pytest.mark.parametrize("mach, altitude_ft, xcg, gamma_deg", [(0.3, 0.0, 0.35, 0.0), (0.3, 30000.0, 0.35, 0.0),
+                                                              (0.8, 0.0, 0.25, 0.0), (0.55, 20000.0, 0.40, 5.0)])
+def test_newton_trim_equals_bounded_least_squares(mach, altitude_ft, xcg, gamma_deg):
+    """The damped Newton path from the fixed start lands on the equilibrium that scipy's bounded
+    least squares (trust-region reflective, an independent solver) finds from the same start."""
+    from scipy.optimize import least_squares
+
+    from robustfdi.aircraft.atmosphere import speed_of_sound
+
+    point = trim(mach=mach, altitude_ft=altitude_ft, xcg=xcg, gamma_deg=gamma_deg)
+    vt, gamma = mach * speed_of_sound(altitude_ft), math.radians(gamma_deg)
+
+    def residual(z):
+        d = derivatives_and_an(f16_data(), vt, z[2], z[2] + gamma, 0.0, commanded_power(z[0]), z[0], z[1],
+                               altitude_ft, xcg)
+        return [d[0], d[1], d[3]]
+
+    alpha_low, alpha_high = (math.radians(a) for a in f16_data().alpha_range_deg)
+    reference = least_squares(residual, [0.3, 0.0, math.radians(3.0)], bounds=([0, -25, alpha_low], [1, 25, alpha_high]),
+                              x_scale=[0.1, 1.0, 0.05], xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=400)
+    assert np.linalg.norm(reference.fun) < 1e-9
+    np.testing.assert_allclose([point.throttle, point.elevator_deg, point.alpha_rad], reference.x, rtol=1e-7,
+                               atol=1e-9)
+    assert point.residual < 1e-10
+
+
+def test_trim_at_the_throttle_gear_kink():
+    # throttle 0.774, just past TGEAR's kink at 0.77 (power 50 %): the least-squares search of
+    # the first release stalled there and reported no trim; the residual is met and in limits
+    point = trim(mach=0.504348, altitude_ft=32000.0, xcg=0.35, gamma_deg=5.0)
+    assert point.residual < 1e-10 and 0.77 < point.throttle < 0.78 and abs(point.elevator_deg) < 25.0

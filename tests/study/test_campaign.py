@@ -45,6 +45,14 @@ def tasks(n):
     return [{"key": f"t{k}", "n": k} for k in range(n)]
 
 
+def interrupt_after(count):
+    """An on_record callback that raises KeyboardInterrupt (Ctrl-C) at the ``count``-th record."""
+    def on_record(record, done, total):
+        if done == count:
+            raise KeyboardInterrupt
+    return on_record
+
+
 def test_results_match_a_serial_reference_and_are_written_per_task(client, tmp_path):
     out = tmp_path / "c.jsonl"
     config = {"what": "seeded sums"}
@@ -69,6 +77,32 @@ def test_worker_count_does_not_change_the_numbers(client, tmp_path):
                        seed_field="seed", progress=False)
     assert one.workers == 1 and two.workers == 2
     assert [r["value"] for r in one.records] == [r["value"] for r in two.records]
+
+
+def test_batches_give_the_same_records_and_resume_per_task(client, tmp_path):
+    """Tasks run several to a Dask task: the records equal the unbatched ones, each has its own
+    line, and an interrupted batched run resumes task by task."""
+    single = run_campaign(tasks(11), random_sum, config={"b": 1}, common={"scale": 3.0}, scheduler=client,
+                          seed_field="seed", progress=False)
+    for batch_size in (4, "auto"):
+        out = tmp_path / f"b{batch_size}.jsonl"
+        batched = run_campaign(tasks(11), random_sum, out, config={"b": 1}, common={"scale": 3.0}, scheduler=client,
+                               seed_field="seed", progress=False, batch_size=batch_size)
+        assert [r["key"] for r in batched.records] == [r["key"] for r in single.records]
+        assert [r["value"] for r in batched.records] == [r["value"] for r in single.records]
+        assert sorted(json.loads(line)["key"] for line in out.read_text().splitlines()) == sorted(f"t{k}" for k in range(11))
+    out = tmp_path / "interrupted.jsonl"
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(tasks(12), square, out, config={"b": 2}, common={"sleep": 0.05}, scheduler=client,
+                     progress=False, on_record=interrupt_after(3), batch_size=3)
+    kept = read_results(out, config_hash({"b": 2}))
+    assert len(kept) == 3          # the first batch's three lines, written one by one
+    resumed = run_campaign(tasks(12), square, out, config={"b": 2}, common={}, scheduler=client, progress=False,
+                           batch_size=5)
+    assert (resumed.reused, resumed.computed) == (3, 9)
+    assert [r["square"] for r in resumed.records] == [k * k for k in range(12)]
+    with pytest.raises(InputError, match="batch_size must be a positive integer or 'auto', got 0"):
+        run_campaign(tasks(2), square, batch_size=0, progress=False)
 
 
 def test_rerun_resumes_and_another_configuration_is_refused(client, tmp_path):
@@ -97,14 +131,9 @@ def test_a_failing_task_keeps_the_finished_lines(client, tmp_path):
 
 def test_interrupt_cancels_and_keeps_what_finished(client, tmp_path):
     out = tmp_path / "c.jsonl"
-
-    def stop_after_two(record, done, total):
-        if done == 2:
-            raise KeyboardInterrupt
-
     with pytest.raises(KeyboardInterrupt):
         run_campaign(tasks(20), square, out, config={"v": 4}, common={"sleep": 0.2}, scheduler=client,
-                     progress=False, on_record=stop_after_two)
+                     progress=False, on_record=interrupt_after(2))
     assert len(read_results(out, config_hash({"v": 4}))) == 2
     resumed = run_campaign(tasks(20), square, out, config={"v": 4}, common={}, scheduler=client, progress=False)
     assert (resumed.reused, resumed.computed) == (2, 18)

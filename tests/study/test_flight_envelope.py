@@ -74,6 +74,40 @@ def test_design_condition_reproduces_the_study(sweep, direct):
         assert fixed["RP"]["upper"] <= fixed["closed_loop_hinf_norm"] * (1 + 1e-6)
 
 
+@pytest.mark.parametrize("mach, altitude_ft", [(0.3, 15000.0), (0.8, 30000.0)])
+def test_fixed_design_peaks_equal_the_refined_mu_analysis(mach, altitude_ft):
+    """Off design (Mach 0.3 / 15000 ft has the sharpest RP peak of the 24-point grid): the
+    sweep's peaks (norm frequencies for RS/NP, screened grid + parabolic refinement for RP)
+    equal mu_analysis on its default 200-point grid refined to 1e-8 decades."""
+    from robustfdi.aircraft import linearize
+    from robustfdi.robust.hinf import hinf_controller, hinfsyn
+    from robustfdi.robust.mu import mu_analysis
+    from robustfdi.robust.norms import lft_lower
+    from robustfdi.robust.plant import generalized_plant, pitch_axis_plant
+    from robustfdi.preset import load_preset
+    from robustfdi.study.envelope_robustness import fixed_design
+
+    preset = load_preset("paper")
+    design = pitch_axis_plant("paper")
+    optimal = hinfsyn(design.P, design.nmeas, design.ncon, rtol=1e-3)
+    K = hinf_controller(design.P, design.nmeas, design.ncon, 1.01 * optimal.gamma, rtol=1e-3).K
+    tp = trim(mach=mach, altitude_ft=altitude_ft)
+    plant = generalized_plant(linearize(tp, gust=True), preset["plant"], trim_point=tp, preset=preset)
+    stages = {}
+    fixed = fixed_design(plant, K, stability_margin=1e-9, check_rtol=1e-6, timings=stages)
+    reference = mu_analysis(lft_lower(plant.P, K, plant.nmeas, plant.ncon), [list(b) for b in plant.blocks])
+    for name, peak in (("RS", reference.rs_peak), ("NP", reference.np_peak), ("RP", reference.rp_peak)):
+        assert fixed[name]["lower"] <= fixed[name]["upper"]
+        assert fixed[name]["upper"] == pytest.approx(peak.upper, rel=1e-6)
+        assert fixed[name]["lower"] == pytest.approx(peak.lower, rel=1e-6)
+        assert fixed[name]["frequency"] == pytest.approx(peak.frequency, rel=1e-2)
+    assert fixed["RS"]["upper"] == pytest.approx(fixed["m11_hinf_norm"], rel=1e-12)
+    assert fixed["NP"]["upper"] == pytest.approx(fixed["m22_hinf_norm"], rel=1e-12)
+    assert set(stages) == {"closed_loop", "norms", "frequency_response", "mu_rs_np", "mu_rp"}
+    with pytest.raises(InputError, match=r"unknown mu option\(s\) \['grid'\]"):
+        fixed_design(plant, K, stability_margin=1e-9, check_rtol=1e-6, mu_options={"grid": 3})
+
+
 def test_no_trim_point_is_recorded_not_fatal(sweep):
     _, result = sweep
     with pytest.raises(TrimError):

@@ -3,8 +3,10 @@
 Unknowns throttle, elevator (deg) and alpha (rad); theta = alpha + gamma,
 q = 0, power = TGEAR(throttle) (engine in equilibrium).  The three remaining
 equations VT' = alpha' = q' = 0 of the equations of motion
-(:mod:`robustfdi.aircraft.dynamics`) are solved by bounded least squares and
-polished by Newton's method.  Reference: Stevens & Lewis, Table 3.6-3 (the trim
+(:mod:`robustfdi.aircraft.dynamics`) are solved by a damped Newton method from a
+fixed start (throttle 0.3, elevator 0, alpha 3 deg: about 1 ms); where that does not
+reach the residual tolerance, by bounded least squares from several alpha guesses,
+polished by the same Newton method.  Reference: Stevens & Lewis, Table 3.6-3 (the trim
 at VT = 502 ft/s, h = 0 used in the paper, eq. 36).
 """
 
@@ -24,6 +26,8 @@ from robustfdi.errors import InputError, TrimError
 PAPER_VT_FT_S = 502.0
 THROTTLE_LIMITS = (0.0, 1.0)
 ELEVATOR_LIMIT_DEG = 25.0
+#: alpha starts (deg) of the least-squares fallback; the first also starts the Newton method
+_ALPHA_GUESSES_DEG = (3.0, 12.0, 25.0, 40.0)
 
 
 @dataclass(frozen=True)
@@ -64,11 +68,18 @@ def _trim_residual(data: F16Data, z, vt, altitude_ft, xcg, gamma_rad) -> np.ndar
     return np.array([vt_dot, alpha_dot, q_dot])
 
 
-def _newton_polish(fun, z, lower, upper, *, tol, max_iter, step):
-    """Newton iterations with central-difference Jacobian, kept inside the bounds; returns the best point."""
+def _newton(fun, z, lower, upper, *, tol, max_iter, step, max_halvings=10):
+    """Damped Newton iterations with a central-difference Jacobian, kept inside the bounds.
+
+    A step that does not lower the residual norm is halved (at most ``max_halvings``
+    times, Armijo-style backtracking on ||f||); iterations stop at ||f|| <= ``tol``, after
+    ``max_iter`` steps or when no halved step lowers ||f||.  Returns the best point and
+    its residual vector.
+    """
     best_z, best_f = z, fun(z)
+    best_norm = np.linalg.norm(best_f)
     for _ in range(max_iter):
-        if np.linalg.norm(best_f) <= tol:
+        if best_norm <= tol:
             break
         jac = np.empty((3, 3))
         for j in range(3):
@@ -80,11 +91,18 @@ def _newton_polish(fun, z, lower, upper, *, tol, max_iter, step):
             delta = np.linalg.solve(jac, -best_f)
         except np.linalg.LinAlgError:
             break
-        candidate = np.clip(best_z + delta, lower, upper)
-        f_candidate = fun(candidate)
-        if np.linalg.norm(f_candidate) >= np.linalg.norm(best_f):
+        if not np.all(np.isfinite(delta)):
             break
-        best_z, best_f = candidate, f_candidate
+        for _ in range(max_halvings + 1):
+            candidate = np.clip(best_z + delta, lower, upper)
+            f_candidate = fun(candidate)
+            candidate_norm = np.linalg.norm(f_candidate)
+            if candidate_norm < best_norm:
+                break
+            delta = 0.5 * delta
+        else:
+            break
+        best_z, best_f, best_norm = candidate, f_candidate, candidate_norm
     return best_z, best_f
 
 
@@ -105,7 +123,7 @@ def trim(
     throttle in [0, 1], elevator within +-25 deg, alpha inside the aerodynamic
     tables (-10 to 45 deg).  ``residual_tol`` bounds the residual of the
     returned point; ``newton_step`` is the relative central-difference step of
-    the Newton polish.
+    the Newton Jacobian, ``max_newton_iter`` its iteration limit.
 
     Raises InputError / OutOfEnvelopeError for bad arguments and TrimError,
     with the best residual found, when no equilibrium within the limits exists.
@@ -133,14 +151,15 @@ def trim(
     def fun(z):
         return _trim_residual(data, z, speed, altitude, cg, gamma_rad)
 
-    best_z, best_f = None, None
-    for alpha_guess_deg in (3.0, 12.0, 25.0, 40.0):
+    newton = dict(tol=residual_tol * 1e-2, max_iter=max_newton_iter, step=newton_step)
+    best_z, best_f = _newton(fun, np.array([0.3, 0.0, math.radians(_ALPHA_GUESSES_DEG[0])]), lower, upper,
+                             **newton)
+    for alpha_guess_deg in _ALPHA_GUESSES_DEG if np.linalg.norm(best_f) > residual_tol else ():
         start = np.array([0.3, 0.0, math.radians(alpha_guess_deg)])
         solution = least_squares(fun, start, bounds=(lower, upper), x_scale=[0.1, 1.0, 0.05],
                                  xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=400)
-        z, f = _newton_polish(fun, solution.x, lower, upper, tol=residual_tol * 1e-2,
-                              max_iter=max_newton_iter, step=newton_step)
-        if best_f is None or np.linalg.norm(f) < np.linalg.norm(best_f):
+        z, f = _newton(fun, solution.x, lower, upper, **newton)
+        if np.linalg.norm(f) < np.linalg.norm(best_f):
             best_z, best_f = z, f
         if np.linalg.norm(best_f) <= residual_tol:
             break

@@ -13,17 +13,19 @@ independently (trim → linearize → generalized plant with the preset's weight
   ``[hinf] suboptimality`` × γ_opt; optionally the D-K controller, or one passed in)
   closed around the point's plant, F_l(P, K) (eq. 13): stability from the closed-loop
   poles, then RS, NP and RP as μ bounds (lower ≤ upper, eqs. 18-21), checked against the
-  independent H-infinity norms (NP upper ≈ ‖M22‖∞, RP upper ≤ ‖M‖∞);
+  independent H-infinity norms (RS upper = ‖M11‖∞, NP upper = ‖M22‖∞, RP upper ≤ ‖M‖∞;
+  :mod:`robustfdi.study.envelope_robustness`);
 * **point design** (b, optional): the certified optimal γ of the point's plant and the
   best achievable nominal performance (a lower bound of μ_RP);
 * **FDI** (c, optional): both detection filters designed at the point, and the
   design-point filters run at the point inside the loop closed by the fixed H-infinity
   controller: fault → residual gains, their cross ratio and the pilot-command leakage.
 
-Points run as tasks on ``dask.distributed`` (:func:`robustfdi.study.campaign.run_campaign`:
-a loopback LocalCluster by default, or ``scheduler=`` an existing one); each finished
-point is appended at once as one JSON line to ``<out_dir>/envelope.jsonl``, so an
-interruption loses only the points in flight.  Rerunning with the same ``out_dir``
+Points run in batches of consecutive grid points on ``dask.distributed``
+(:func:`robustfdi.study.campaign.run_campaign`: a loopback LocalCluster by default, or
+``scheduler=`` an existing one); each finished point is appended as one JSON line to
+``<out_dir>/envelope.jsonl`` when its batch finishes, so an interruption loses only the
+batches in flight.  Rerunning with the same ``out_dir``
 resumes: lines whose grid key is in the grid and whose configuration hash (the
 validated preset plus the design options) matches are reused; a file of another
 configuration is refused.  ``envelope.json`` (grid, design point, per-point records,
@@ -74,7 +76,8 @@ def run_envelope(preset: str | Path | Mapping = "paper", machs=DEFAULT_MACHS, al
                  progress: Callable[[str], None] | None = None, progress_bar: bool = False, dk: bool = False,
                  controller: ct.StateSpace | None = None, figures: bool = True, point_design: bool = True,
                  fdi: bool = True, stability_margin: float = 1e-9, check_rtol: float = 1e-6,
-                 mu_options: Mapping | None = None, connect_timeout_s: float = 5.0) -> EnvelopeResult:
+                 mu_options: Mapping | None = None, connect_timeout_s: float = 5.0,
+                 points_per_task: int | str = "auto") -> EnvelopeResult:
     """Evaluate the preset's design over the grid ``machs`` × ``altitudes_ft`` × ``xcgs``.
 
     ``machs``, ``altitudes_ft`` (ft) and ``xcgs`` (default: the preset's xcg) are
@@ -90,8 +93,11 @@ def run_envelope(preset: str | Path | Mapping = "paper", machs=DEFAULT_MACHS, al
     the run resumes from it (see the module docstring); ``figures`` draws the heat maps
     there.  ``stability_margin``: a pole with real part ≥ −margin·max(1, |p|) counts as
     unstable; ``check_rtol``: relative tolerance of the μ-versus-norm cross-checks;
-    ``mu_options``: settings of :func:`robustfdi.robust.mu.mu_analysis` (default
-    :data:`robustfdi.study.envelope_point.MU_OPTIONS`).
+    ``mu_options``: settings of the RP peak search and the μ bounds (default
+    :data:`robustfdi.study.envelope_robustness.MU_OPTIONS`).  ``points_per_task``:
+    consecutive grid points per Dask task (``"auto"``: see
+    :func:`robustfdi.study.campaign.run_campaign` ``batch_size``); each point is still
+    written to ``envelope.jsonl`` on its own line, and no number depends on it.
     OpenBLAS runs on one thread in this process and in the workers.  An exception or
     KeyboardInterrupt (also one raised by ``progress``) writes ``envelope.json`` with
     ``status`` "failed"/"interrupted" and every finished point, then propagates.  Bad
@@ -166,7 +172,8 @@ def run_envelope(preset: str | Path | Mapping = "paper", machs=DEFAULT_MACHS, al
     try:
         campaign = run_campaign(tasks, evaluate_point, jsonl, config=config, common=common, scheduler=scheduler,
                                 workers=workers, progress=progress_bar, on_record=on_record,
-                                connect_timeout_s=connect_timeout_s, description="envelope")
+                                connect_timeout_s=connect_timeout_s, description="envelope",
+                                batch_size=points_per_task)
     except KeyboardInterrupt:
         save("interrupted")
         raise

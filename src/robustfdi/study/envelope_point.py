@@ -10,13 +10,14 @@ from typing import Mapping
 import control as ct
 import numpy as np
 
-from robustfdi.errors import OutOfEnvelopeError, RobustFDIError, TrimError, VerificationError
+from robustfdi.errors import InputError, OutOfEnvelopeError, RobustFDIError, TrimError
+from robustfdi.study.envelope_robustness import MU_OPTIONS, fixed_design as _fixed_design
 from robustfdi.study.report import json_safe
 
 __all__ = ["MU_OPTIONS", "RECORD_FORMAT", "longitudinal_modes", "design_filters", "evaluate_point", "ss_from_dict", "trim_at"]
 
 #: Bumped when the record layout changes, so old jsonl lines are not reused.
-RECORD_FORMAT = 2
+RECORD_FORMAT = 3
 _FAULT_INPUTS = ("f_elevator", "f_q")
 
 
@@ -62,56 +63,6 @@ def ss_from_dict(matrices: Mapping) -> ct.StateSpace:
     if len(matrices["A"]) == 0:
         return ct.ss(D)
     return ct.ss(*(np.asarray(matrices[key], dtype=float) for key in "ABC"), D)
-
-
-#: mu_analysis settings of the fixed-controller analysis: a 60-point base grid and peaks
-#: refined to 1e-3 decades (the default 200 points and 1e-8 decades take ~3x longer and move
-#: the paper-preset peaks by < 1e-7 relative; the RS and NP peaks are checked against the
-#: H-infinity norms of M11 and M22 either way).
-MU_OPTIONS = {"grid_points": 60, "peak_xtol": 1e-3}
-
-
-def _fixed_design(plant, K, *, stability_margin, check_rtol, mu_options=None) -> dict:
-    """RS / NP / RP of the fixed controller K around the point's plant, verified.
-
-    The single-block peaks are certified by the H-infinity norms (Hamiltonian bisection):
-    RS (a 1x1 complex block, mu = |M11|) against ||M11||_inf, NP (a full block, mu = sigma_max)
-    against ||M22||_inf, each to ``check_rtol``; the RP upper bound must not exceed ||M||_inf
-    (D = I is an admissible scaling) and every lower bound must not exceed its upper bound.
-    """
-    from robustfdi.robust.mu import mu_analysis
-    from robustfdi.robust.norms import hinf_norm, lft_lower
-    from robustfdi.robust.plant import split_closed_loop
-
-    closed = lft_lower(plant.P, K, plant.nmeas, plant.ncon)
-    poles = np.linalg.eigvals(np.asarray(closed.A, dtype=float))
-    worst = poles[np.argmax(poles.real)]
-    record = {"closed_loop_stable": bool(np.all(poles.real < -stability_margin * np.maximum(1.0, np.abs(poles)))),
-              "spectral_abscissa": float(worst.real), "worst_pole": [float(worst.real), float(worst.imag)]}
-    if not record["closed_loop_stable"]:
-        return {**record, "robustly_stable": False, "nominal_performance": False, "robust_performance": False}
-    analysis = mu_analysis(closed, [list(b) for b in plant.blocks], stability_margin=stability_margin,
-                           **(MU_OPTIONS if mu_options is None else mu_options))
-    norm, _ = hinf_norm(closed)
-    parts = split_closed_loop(plant, closed)
-    m11_norm, _ = hinf_norm(parts[0])
-    m22_norm, _ = hinf_norm(parts[3])
-    peaks = {"RS": analysis.rs_peak, "NP": analysis.np_peak, "RP": analysis.rp_peak}
-    for name, peak in peaks.items():
-        if not peak.lower <= peak.upper * (1 + check_rtol):
-            raise VerificationError(f"{name} bounds out of order: lower {peak.lower:.6g} > upper {peak.upper:.6g}")
-    # NP is a full block: mu = sigma_max, so its peak is the H-infinity norm of M22; D = I
-    # is an admissible scaling, so the RP upper bound never exceeds ||M||_inf.
-    for name, single_block_norm, label in (("RS", m11_norm, "M11"), ("NP", m22_norm, "M22")):
-        if abs(peaks[name].upper - single_block_norm) > check_rtol * single_block_norm:
-            raise VerificationError(f"{name} peak {peaks[name].upper:.6g} differs from ||{label}||_inf = "
-                                    f"{single_block_norm:.6g}")
-    if peaks["RP"].upper > norm * (1 + check_rtol):
-        raise VerificationError(f"RP upper bound {peaks['RP'].upper:.6g} exceeds ||M||_inf = {norm:.6g}")
-    return {**record, **{name: peak.to_dict() for name, peak in peaks.items()},
-            "closed_loop_hinf_norm": float(norm), "m11_hinf_norm": float(m11_norm), "m22_hinf_norm": float(m22_norm),
-            "robustly_stable": analysis.robustly_stable, "nominal_performance": analysis.nominal_performance,
-            "robust_performance": analysis.robust_performance}
 
 
 def _point_design(plant, rtol) -> dict:
@@ -192,9 +143,11 @@ def evaluate_point(task: Mapping, common: Mapping | None = None) -> dict:
     (``mach`` or ``vt``, ``altitude_ft``, ``xcg``, ``gamma_deg``), ``key``,
     ``preset_hash``, the validated ``preset``, the design-point ``controllers`` and
     ``filters`` (matrices as in ``design.json``) and the ``options``
-    (``stability_margin``, ``check_rtol``, ``mu`` (mu_analysis settings, default
+    (``stability_margin``, ``check_rtol``, ``mu`` (settings of the μ peaks, default
     :data:`MU_OPTIONS`), and ``point_design`` / ``fdi``, default True, which switch those
-    steps off).  A point without trim is recorded with
+    steps off).  ``timings_s`` holds the wall seconds of the steps that may fail,
+    ``cpu_s`` the CPU seconds (``time.process_time``) of every step and of the fixed
+    design's stages, ``seconds`` / ``cpu_seconds`` the whole point's.  A point without trim is recorded with
     ``status = "no_trim"`` and the message; an error of a later step (a robustfdi error
     or a singular matrix) is recorded under ``errors[step]`` and the other steps still
     run (``status = "errors"``).  Everything reported is verified as in the module
@@ -203,42 +156,59 @@ def evaluate_point(task: Mapping, common: Mapping | None = None) -> dict:
     from robustfdi.aircraft import linearize
     from robustfdi.robust.plant import generalized_plant
 
-    started = time.perf_counter()
+    started, started_cpu = time.perf_counter(), time.process_time()
     task = {**(common or {}), **task}
     preset, options, flight = task["preset"], task["options"], dict(task["flight"])
     record = {"key": task["key"], "preset_hash": task["preset_hash"], "format": RECORD_FORMAT,
               **{k: flight.get(k) for k in ("mach", "altitude_ft", "xcg")},
-              "status": "ok", "errors": {}, "timings_s": {}}
+              "status": "ok", "errors": {}, "timings_s": {}, "cpu_s": {}}
+
+    def timed(name, function):
+        t0 = time.process_time()
+        try:
+            return function()
+        finally:
+            record["cpu_s"][name] = round(time.process_time() - t0, 6)
 
     def step(name, function):
         t0 = time.perf_counter()
         try:
-            return function()
+            return timed(name, function)
         except (RobustFDIError, np.linalg.LinAlgError) as exc:
             record["errors"][name] = f"{type(exc).__name__}: {exc}"
             return None
         finally:
             record["timings_s"][name] = round(time.perf_counter() - t0, 4)
 
+    def finish():
+        record["seconds"] = round(time.perf_counter() - started, 4)
+        t0 = time.process_time()
+        safe = json_safe(record)
+        safe["cpu_s"]["record"] = round(time.process_time() - t0, 6)
+        safe["cpu_seconds"] = round(time.process_time() - started_cpu, 6)
+        return safe
+
     try:
-        tp = trim_at(flight)
+        tp = timed("trim", lambda: trim_at(flight))
     except (TrimError, OutOfEnvelopeError) as exc:
-        record.update(status="no_trim", trim=None, trim_error=str(exc),
-                      seconds=round(time.perf_counter() - started, 4))
-        return json_safe(record)
+        record.update(status="no_trim", trim=None, trim_error=str(exc))
+        return finish()
     record["trim"] = tp.to_dict()
     record["mach"] = flight.get("mach") or tp.mach   # the grid's value; a vt-specified design point gets its Mach
-    airframe = linearize(tp, gust=True, gust_output_feedthrough=preset["plant"]["gust_output_feedthrough"])
-    record["open_loop"] = longitudinal_modes(airframe.A)
+    airframe = timed("linearize", lambda: linearize(
+        tp, gust=True, gust_output_feedthrough=preset["plant"]["gust_output_feedthrough"]))
+    record["open_loop"] = timed("open_loop", lambda: longitudinal_modes(airframe.A))
     plant = step("plant", lambda: generalized_plant(airframe, preset["plant"], trim_point=tp, preset=preset))
     controllers = {name: ss_from_dict(m) for name, m in task["controllers"].items()}
     margin, check_rtol = options["stability_margin"], options["check_rtol"]
     if plant is not None:
-        record["fixed_design"] = {
-            name: step(f"fixed_design.{name}", lambda K=K: _fixed_design(plant, K, stability_margin=margin,
-                                                                            check_rtol=check_rtol,
-                                                                            mu_options=options.get("mu")))
-            for name, K in controllers.items()}
+        record["fixed_design"] = {}
+        for name, K in controllers.items():
+            stages = {}
+            record["fixed_design"][name] = step(f"fixed_design.{name}", lambda K=K, stages=stages: _fixed_design(
+                plant, K, stability_margin=margin, check_rtol=check_rtol, mu_options=options.get("mu"),
+                timings=stages))
+            record["cpu_s"].update({f"fixed_design.{name}.{stage}": seconds for stage, seconds in stages.items()})
         if options.get("point_design", True):
             record["point_design"] = step("point_design", lambda: _point_design(plant, preset["hinf"]["rtol"]))
     if options.get("fdi", True):
@@ -246,8 +216,7 @@ def evaluate_point(task: Mapping, common: Mapping | None = None) -> dict:
                              stability_margin=margin)
     if record["errors"]:
         record["status"] = "errors"
-    record["seconds"] = round(time.perf_counter() - started, 4)
-    return json_safe(record)
+    return finish()
 
 
 def _fdi(plant, airframe, K, design_point_filters, fdi_settings, step, *, stability_margin) -> dict:
