@@ -78,8 +78,13 @@ def fixed_design(plant, K, *, stability_margin: float, check_rtol: float, mu_opt
     clock.lap("closed_loop")
     norms = {"M": hinf_norm(closed), "M11": hinf_norm(m11), "M22": hinf_norm(m22)}
     clock.lap("norms")
-    peak_frequencies = [w for _, w in norms.values() if np.isfinite(w) and w > 0]
-    base = np.unique(np.r_[_default_grid(poles, options["grid_points"]), peak_frequencies])
+    peak_frequencies = np.array([w for _, w in norms.values() if np.isfinite(w) and w > 0])
+    # the RP peak lies within 4e-3 decades of the NP norm's peak on the paper's 24-point grid
+    # (mu_RP exceeds mu_NP by 0.002-2.5 %): a refinement ladder there often closes its
+    # bracket in the grid's own mussv call
+    xtol = options["peak_xtol"]
+    seeds = (peak_frequencies[:, None] * 10.0 ** _ladder(_SEED_WIDTH, xtol)).ravel()
+    base = np.unique(np.r_[_default_grid(poles, options["grid_points"]), seeds])
     G = _response(closed, base)   # one response for the three problems
     clock.lap("frequency_response")
     peaks = {"RS": _single_block_peak(closed, base, G, norms["M11"][1], (slice(0, ne), slice(0, nd)), rows[:1]),
@@ -199,10 +204,19 @@ def _vertex(x, y):
     return x[1] - 0.5 * numerator / denominator if denominator != 0 else x[1]
 
 
-#: Samples of a parabolic refinement round, in units of ``peak_xtol`` around the vertex: the
-#: two nearest close the bracket when the vertex is within 0.4·peak_xtol of the maximum, the
-#: others keep it small when it is not.
-_VERTEX_OFFSETS = np.array([0.0, -0.4, 0.4, -2.0, 2.0, -8.0, 8.0])
+#: Half-width (decades) of the ladders seeded around the norms' peak frequencies.
+_SEED_WIDTH = 1e-2
+
+
+def _ladder(width, xtol):
+    """Offsets (decades) of a refinement round around its centre: 0, ±0.4, ±0.8, ±1.2 times
+    ``xtol``, then ×3 up to ``width``.  Spaced 0.4·xtol within ±xtol, they close the bracket
+    when the centre is within xtol of the maximum; the geometric rest keeps the bracket
+    within a few times the centre's error when it is not."""
+    near = 0.4 * xtol * np.arange(1, 4)
+    far = 1.2 * xtol * 3.0 ** np.arange(1, int(np.ceil(np.log(max(width, xtol) / (1.2 * xtol)) / np.log(3.0))) + 1)
+    steps = np.r_[near, far]
+    return np.r_[0.0, -steps, steps]
 
 
 def _bracket(curve, lo, hi):
@@ -220,7 +234,7 @@ def _trial_frequencies(curve, bracket, uniform, xtol, refine_points):
         return np.linspace(lo, hi, refine_points + 2)[1:-1]
     logw = np.log10(curve.w)
     values = curve.upper[np.searchsorted(logw, [lo, mid, hi])]
-    trial = _vertex(np.array([lo, mid, hi]), values) + xtol * _VERTEX_OFFSETS
+    trial = _vertex(np.array([lo, mid, hi]), values) + _ladder(hi - lo, xtol)
     return trial[(trial > lo) & (trial < hi)]
 
 
