@@ -17,8 +17,9 @@ into the stages, the scheduling cost per point (workers x wall - the points' own
 over the points), and whether the numbers equal the first sweep's (they must: results do not
 depend on the worker count or the batching).  Then the cost ladder 24 -> 96 -> 384.
 
-``--compare N``: in this process, the fixed-design analysis of N grid points by this
-release's code against the first release's path (``mu_analysis`` on a 60-point grid refined
+``--compare N``: in this process, the trim of the 24 grid points by the damped Newton
+method against the first release's bounded least squares (``max_newton_iter=0``), and the
+fixed-design analysis of N grid points by this release's code against the first release's path (``mu_analysis`` on a 60-point grid refined
 to 1e-3 decades, as its ``MU_OPTIONS``, plus the same three H-infinity norms), CPU time
 ratio and the largest relative difference of the peaks.  On a shared machine take the
 minimum of repeats, and read ratios measured in the same run.
@@ -81,7 +82,7 @@ def _compare(count: int) -> None:
     from robustfdi.robust.mu import mu_analysis
     from robustfdi.robust.norms import hinf_norm, lft_lower
     from robustfdi.robust.plant import generalized_plant, split_closed_loop
-    from robustfdi.aircraft import linearize
+    from robustfdi.aircraft import linearize, trim
     from robustfdi.study.envelope_design import design_point
     from robustfdi.study.envelope_point import ss_from_dict, trim_at
     from robustfdi.study.envelope_robustness import fixed_design
@@ -107,6 +108,19 @@ def _compare(count: int) -> None:
     def this_release(plant):
         return fixed_design(plant, K, stability_margin=1e-9, check_rtol=1e-6)
 
+    trims = [{"mach": m, "altitude_ft": h, "xcg": preset["trim"]["xcg"], "gamma_deg": 0.0} for m in machs
+             for h in altitudes]
+    trim_cpu = {}
+    for _ in range(3):
+        # max_newton_iter=0 leaves only the first release's bounded least-squares search
+        for name, iterations in (("newton", 30), ("least_squares", 0)):
+            t0 = time.process_time()
+            for flight in trims:
+                trim(**flight, max_newton_iter=iterations)
+            trim_cpu[name] = min(trim_cpu.get(name, np.inf), (time.process_time() - t0) / len(trims))
+    print(f"trim, 24 grid points (CPU, best of 3): least squares (first release) {trim_cpu['least_squares'] * 1e3:.2f} "
+          f"ms, damped Newton {trim_cpu['newton'] * 1e3:.2f} ms per point: "
+          f"{trim_cpu['least_squares'] / trim_cpu['newton']:.1f}x")
     best = {}
     for _ in range(3):
         for name, function in (("first", first_release), ("this", this_release)):

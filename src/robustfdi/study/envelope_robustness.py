@@ -78,13 +78,15 @@ def fixed_design(plant, K, *, stability_margin: float, check_rtol: float, mu_opt
     clock.lap("closed_loop")
     norms = {"M": hinf_norm(closed), "M11": hinf_norm(m11), "M22": hinf_norm(m22)}
     clock.lap("norms")
-    peak_frequencies = np.array([w for _, w in norms.values() if np.isfinite(w) and w > 0])
     # the RP peak lies within 4e-3 decades of the NP norm's peak on the paper's 24-point grid
-    # (mu_RP exceeds mu_NP by 0.002-2.5 %): a refinement ladder there often closes its
-    # bracket in the grid's own mussv call
-    xtol = options["peak_xtol"]
-    seeds = (peak_frequencies[:, None] * 10.0 ** _ladder(_SEED_WIDTH, xtol)).ravel()
-    base = np.unique(np.r_[_default_grid(poles, options["grid_points"]), seeds])
+    # (mu_RP exceeds mu_NP, the larger sub-block's mu there, by 0.002-2.5 %): refinement ladders
+    # at the larger sub-block norm's and at ||M||'s peak often close the RP bracket in the
+    # grid's own mussv call
+    larger = "M11" if norms["M11"][0] > norms["M22"][0] else "M22"
+    seeds = np.array([norms[name][1] for name in (larger, "M")])
+    seeds = (seeds[:, None] * 10.0 ** _ladder(_SEED_WIDTH, options["peak_xtol"])).ravel()
+    base = np.r_[_default_grid(poles, options["grid_points"]), [w for _, w in norms.values()], seeds]
+    base = np.unique(base[np.isfinite(base) & (base > 0)])
     G = _response(closed, base)   # one response for the three problems
     clock.lap("frequency_response")
     peaks = {"RS": _single_block_peak(closed, base, G, norms["M11"][1], (slice(0, ne), slice(0, nd)), rows[:1]),
