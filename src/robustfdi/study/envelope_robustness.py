@@ -10,13 +10,16 @@ many points (Skogestad & Postlethwaite sec. 8.10 for the three tests):
   2·1e-8 relative).  μ bounds (:func:`robustfdi.robust.mu.mussv`) are evaluated at that
   frequency, and the upper bound must equal the norm to ``check_rtol``.
 * **RP** (the full structure) is bracketed on a log grid (:data:`MU_OPTIONS`
-  ``grid_points``, the grid of ``mu_analysis``) plus the three norms' peak frequencies;
-  every local maximum of the upper bound within ``peak_fraction`` of the largest is then
-  refined by safeguarded successive parabolic interpolation in log ω (the vertex of the
-  parabola through the bracket and two points ±0.4·``peak_xtol`` beside it, one batched
-  ``mussv`` call per round for all peaks; a round that does not halve a bracket samples it
-  uniformly instead) until each bracket is narrower than ``peak_xtol`` decades, the
-  criterion of ``mu_analysis``.  The reported RP peak is the largest upper bound over the
+  ``grid_points``, the grid of ``mu_analysis``) plus the three norms' peak frequencies and
+  refinement ladders (:func:`_ladder`) around two of them; frequencies where σ̄(M(jω)) is
+  below ``peak_fraction`` times the larger of ||M11||∞ and ||M22||∞ (a lower bound of the RP
+  peak) are screened out, as μ ≤ σ̄(M) (D = I) puts no peak within ``peak_fraction`` there.
+  Every local maximum of the upper bound within ``peak_fraction`` of the largest is then
+  refined by safeguarded successive parabolic interpolation in log ω (a ladder around the
+  vertex of the parabola through the bracket, one batched ``mussv`` call per round for all
+  peaks; a round that does not halve a bracket samples it uniformly instead) until each
+  bracket is narrower than ``peak_xtol`` decades, the criterion of ``mu_analysis``.  The
+  reported RP peak is the largest upper bound over the
   evaluated frequencies (each one a certified bound at its frequency); its lower bound is the
   largest certified lower bound, re-run with a long multi-start power iteration at the peak
   where it is not already within ``lower_gap_rtol`` of the upper bound.  The RP upper bound
@@ -249,6 +252,8 @@ def _rp_peak(closed, base, G, rows, floor, options) -> dict:
     sigma = np.linalg.svd(G, compute_uv=False)[:, 0]
     # mu <= sigma_max(M) (D = I): below fraction x floor no frequency is within fraction of the peak
     keep = sigma >= fraction * floor
+    if not np.any(keep):   # the sub-block peaks lie off this grid (at 0 or infinity): no screen
+        keep[:] = True
     curve.add(base[keep], G[keep])
     curve.screen(base[~keep], sigma[~keep])
     # still rising at an end of the grid: extend it by decades on that side
