@@ -10,7 +10,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from robustfdi.errors import InputError
-from robustfdi.robust.norms import freqresp, hinf_norm, lft_lower, linf_norm
+from robustfdi.robust.norms import (cross_checked_hinf_norm, freqresp, hinf_norm, lft_lower, lft_lower_response,
+                                    linf_norm)
 
 
 def random_stable_system(seed, n, ny, nu):
@@ -95,11 +96,38 @@ def test_hinf_norm_matches_slycot_ab13dd(seed, n, ny, nu):
     sys = random_stable_system(seed, n, ny, nu)
     peak, w_peak = hinf_norm(sys, rtol=1e-10)
     reference, _ = control.linfnorm(sys, tol=1e-10)
-    assert peak == pytest.approx(reference, rel=max(1e-7, agreement_tolerance(sys)))
-    # the returned frequency really attains the returned peak
+    tolerance = max(1e-7, agreement_tolerance(sys))
+    # ab13dd can miss the global peak (seed 2130: 2.5393 at 22.2 rad/s; sigma_max is
+    # 3.0113 at 28.0 rad/s, by LU and on a 20000-point grid): never below its value, and
+    # above it only at a frequency that really attains the returned peak
+    assert peak >= reference * (1 - tolerance)
     if np.isfinite(w_peak):
         attained = np.linalg.svd(freqresp(sys, [w_peak], method="lu")[0], compute_uv=False)[0]
         assert attained == pytest.approx(peak, rel=1e-12)
+    else:
+        assert peak <= reference * (1 + tolerance)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 20), ny=st.integers(1, 4), nu=st.integers(1, 4))
+def test_cross_checked_hinf_norm_equals_the_grid_guarded_one(seed, n, ny, nu):
+    np.random.seed(seed)
+    sys = random_stable_system(seed, n, ny, nu)
+    peak, w_peak = cross_checked_hinf_norm(sys)
+    reference, _ = hinf_norm(sys)
+    assert peak == pytest.approx(reference, rel=max(1e-7, agreement_tolerance(sys)))
+    if np.isfinite(w_peak):
+        attained = np.linalg.svd(freqresp(sys, [w_peak], method="lu")[0], compute_uv=False)[0]
+        assert attained == pytest.approx(peak, rel=1e-12)
+
+
+def test_cross_checked_hinf_norm_hands_ill_conditioned_loops_to_the_grid_guard():
+    # poles at -1e-6 and -1e4 and a resonance at 1 rad/s: cond(A) = 1e10 > max_cond in any
+    # diagonal scaling
+    sys = (control.ss(control.tf([1e-6], [1.0, 1e-6])) + control.ss(control.tf([1e4], [1.0, 1e4]))
+           + control.ss(control.tf([0.1], [1.0, 0.02, 1.0])))
+    assert cross_checked_hinf_norm(sys) == hinf_norm(sys)
+    assert cross_checked_hinf_norm(sys, max_cond=1e15)[0] == pytest.approx(hinf_norm(sys)[0], rel=1e-7)
 
 
 def test_hinf_norm_not_below_dense_grid():
@@ -152,6 +180,17 @@ def test_lft_lower_matches_transfer_function_formula(seed):
     closed = lft_lower(P, K, nmeas=2, ncon=2)
     assert closed.nstates == 8 and closed.ninputs == 3 and closed.noutputs == 2
     np.testing.assert_allclose(freqresp(closed, w), lft_by_transfer_functions(P, K, 2, 2, w),
+                               rtol=1e-9, atol=1e-10)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_lft_lower_response_matches_transfer_function_formula(seed):
+    np.random.seed(seed)
+    P = control.rss(5, 4, 5, strictly_proper=False)
+    K = control.rss(3, 2, 2, strictly_proper=False)
+    P = control.ss(P.A, P.B, P.C, 0.3 * P.D)
+    w = np.array([0.0, 0.3, 2.0, 15.0])
+    np.testing.assert_allclose(lft_lower_response(P, K, 2, 2, w), lft_by_transfer_functions(P, K, 2, 2, w),
                                rtol=1e-9, atol=1e-10)
 
 

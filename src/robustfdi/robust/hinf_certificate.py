@@ -1,8 +1,9 @@
 """The independent check of an H-infinity controller and the certified result.
 
 :func:`certify` forms ``F_l(P, K)`` (:func:`robustfdi.robust.norms.lft_lower`), checks
-it stable and measures its H-infinity norm with :func:`robustfdi.robust.norms.hinf_norm`
-(which shares no code with the synthesis); only a controller with
+it stable and measures its H-infinity norm with
+:func:`robustfdi.robust.norms.cross_checked_hinf_norm` (``hinf_norm`` cross-checked by
+slycot's ab13dd; neither shares code with the synthesis); only a controller with
 ``achieved_norm + spread <= gamma (1 + rtol)`` becomes a :class:`HinfResult`.
 """
 
@@ -14,7 +15,7 @@ import control
 import numpy as np
 
 from robustfdi.errors import VerificationError
-from robustfdi.robust.norms import freqresp, hinf_norm, lft_lower
+from robustfdi.robust.norms import cross_checked_hinf_norm, lft_lower, lft_lower_response
 
 __all__ = ["HinfResult", "certify"]
 
@@ -24,7 +25,7 @@ class HinfResult:
     """A certified H-infinity controller.
 
     ``K`` (u = K y) is the central controller designed for ``gamma``;
-    ``achieved_norm`` is ``||F_l(P, K)||_inf`` measured by ``norms.hinf_norm`` at
+    ``achieved_norm`` is ``||F_l(P, K)||_inf`` measured by ``norms.cross_checked_hinf_norm`` at
     ``peak_frequency`` (rad/s), and ``achieved_norm <= gamma (1 + rtol)``;
     ``gamma_infeasible`` is the largest gamma found infeasible (or the analytic
     lower bound), so the optimum lies in ``[gamma_infeasible, achieved_norm]``.
@@ -57,16 +58,15 @@ class HinfResult:
         }
 
 
-def certify(P, K, nmeas, ncon, gamma, gamma_infeasible, rtol, axis_tol, history, *,
-            spread_refine_tol=1e-6) -> HinfResult:
+def certify(P, K, nmeas, ncon, gamma, gamma_infeasible, rtol, axis_tol, history) -> HinfResult:
     """Check the closed loop independently; return the result or raise VerificationError.
 
     The closed loop must be stable (poles with Re < -axis_tol max(1, |p|)) and satisfy
     ``achieved + spread <= gamma (1 + rtol)`` and ``achieved >= gamma_infeasible (1 - rtol)``,
-    with ``achieved`` from :func:`robustfdi.robust.norms.hinf_norm` (LU values at the
-    peak) and ``spread`` its difference from a second evaluation at the peak by
-    ``freqresp`` (modal where its error bound is below ``spread_refine_tol`` (1e-6)
-    relative, else Schur with refinement, else LU).
+    with ``achieved`` from :func:`robustfdi.robust.norms.cross_checked_hinf_norm` (LU
+    values at the peak) and ``spread`` its difference from a second evaluation at the
+    peak that never forms the closed loop's realization: the lower LFT of the LU
+    responses of P and K (:func:`robustfdi.robust.norms.lft_lower_response`).
     """
     closed = lft_lower(P, K, nmeas, ncon)
     poles = np.linalg.eigvals(closed.A)
@@ -74,14 +74,16 @@ def certify(P, K, nmeas, ncon, gamma, gamma_infeasible, rtol, axis_tol, history,
     if np.any(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles))):
         raise VerificationError(f"closed loop at gamma = {gamma:.6g} is not stable "
                                 f"(spectral abscissa {abscissa:+.3g})")
-    achieved, frequency = hinf_norm(closed)
+    achieved, frequency = cross_checked_hinf_norm(closed)
     # On very ill-conditioned closed loops (cond(A) ~ 1e14) a double-precision value of
-    # sigma_max carries noise of up to ~1e-3; the spread of two evaluations at the
-    # peak (hinf_norm's LU value and freqresp's modal or Schur one) estimates it and
-    # must fit under the bound as well.  A second evaluation accurate to 1e-6 resolves
-    # that noise a thousand times finer than rtol, at the cost of one eigendecomposition.
-    second = freqresp(closed, [frequency], refine_tol=spread_refine_tol) if np.isfinite(frequency) else None
-    at_peak = float(np.linalg.svd(second[0], compute_uv=False)[0]) if second is not None else achieved
+    # sigma_max carries noise of up to ~1e-3; the spread of two evaluations at the peak
+    # (from the closed loop's realization and from the responses of P and K) estimates
+    # it and must fit under the bound as well.
+    if np.isfinite(frequency):
+        second = lft_lower_response(P, K, nmeas, ncon, [frequency])[0]
+        at_peak = float(np.linalg.svd(second, compute_uv=False)[0]) if second.size else 0.0
+    else:
+        at_peak = achieved
     noise = abs(at_peak - achieved)
     if not achieved + noise <= gamma * (1.0 + rtol):
         raise VerificationError(f"controller designed for gamma = {gamma:.6g} achieves "

@@ -32,7 +32,7 @@ from robustfdi.robust.frequency_response import (  # noqa: F401  (freqresp: re-e
 # the modal evaluation under its former name, for tests/robust/test_norms.py
 from robustfdi.robust.frequency_response import _transfer_modal  # noqa: F401
 
-__all__ = ["freqresp", "hinf_norm", "linf_norm", "lft_lower"]
+__all__ = ["freqresp", "hinf_norm", "linf_norm", "cross_checked_hinf_norm", "lft_lower", "lft_lower_response"]
 
 
 def _max_singular_values(A, B, C, D, w) -> np.ndarray:
@@ -66,6 +66,21 @@ def _starting_frequencies(poles: np.ndarray) -> np.ndarray:
     return np.unique(np.asarray(candidates, dtype=float))
 
 
+def _hamiltonian_eigenvalues(A, B, C, D, gamma):
+    """Eigenvalues of the Hamiltonian of :func:`_imaginary_axis_frequencies` at gamma."""
+    nu, ny = B.shape[1], C.shape[0]
+    R = D.T @ D - gamma**2 * np.eye(nu)
+    S = D @ D.T - gamma**2 * np.eye(ny)
+    Rinv_DtC = np.linalg.solve(R, D.T @ C)
+    Rinv_Bt = np.linalg.solve(R, B.T)
+    F = A - B @ Rinv_DtC
+    H = np.block([
+        [F, -gamma * B @ Rinv_Bt],
+        [gamma * C.T @ np.linalg.solve(S, C), -F.T],
+    ])
+    return np.linalg.eigvals(H)
+
+
 def _imaginary_axis_frequencies(A, B, C, D, gamma, axis_tol):
     """Nonnegative frequencies w where some singular value of G(jw) equals gamma.
 
@@ -83,17 +98,7 @@ def _imaginary_axis_frequencies(A, B, C, D, gamma, axis_tol):
     other eigenvalue is closer to it than |Re lambda|).  A spurious candidate only
     refines the partition of the frequency axis and cannot make the result wrong.
     """
-    nu, ny = B.shape[1], C.shape[0]
-    R = D.T @ D - gamma**2 * np.eye(nu)
-    S = D @ D.T - gamma**2 * np.eye(ny)
-    Rinv_DtC = np.linalg.solve(R, D.T @ C)
-    Rinv_Bt = np.linalg.solve(R, B.T)
-    F = A - B @ Rinv_DtC
-    H = np.block([
-        [F, -gamma * B @ Rinv_Bt],
-        [gamma * C.T @ np.linalg.solve(S, C), -F.T],
-    ])
-    eig = np.linalg.eigvals(H)
+    eig = _hamiltonian_eigenvalues(A, B, C, D, gamma)
     on_axis = np.abs(eig.real) <= axis_tol * np.maximum(1.0, np.abs(eig))
     distance = np.abs(eig[None, :] + eig.conj()[:, None])    # |lambda_j - (-conj(lambda_i))|
     np.fill_diagonal(distance, np.inf)
@@ -332,6 +337,82 @@ def hinf_norm(sys, *, rtol: float = 1e-8, axis_tol: float = 1e-7):
             rightmost = poles[np.argmax(poles.real)]
             return float("inf"), float(abs(rightmost.imag))
     return linf_norm(sys, rtol=rtol, axis_tol=axis_tol)
+
+
+def cross_checked_hinf_norm(sys, *, rtol: float = 1e-8, axis_tol: float = 1e-7, agree_tol: float = 1e-6,
+                            near_axis_tol: float = 1e-3, max_cond: float = 1e9):
+    """:func:`hinf_norm` of a stable system, ``(peak, frequency_rad_s)``, with slycot's ab13dd
+    and targeted LU checks in the place of the dense-grid guard.
+
+    ab13dd (SLICOT, without equilibration; Bruinsma & Steinbuch with its own
+    structure-preserving eigensolver) gives a peak frequency w0; sigma_max at w0 by an LU
+    solve of the balanced system (a value attained) must agree with ab13dd's value to
+    ``agree_tol`` (1e-6, relative).  :func:`_bruinsma_steinbuch` (our Hamiltonian, our LU
+    values) starts from the larger of that value and sigma_max(G(0)) and must not rise by
+    more than ``agree_tol``.  Where the Hamiltonian test fails on an ill-conditioned loop
+    (cond(A) 1e11-1e13: the peak at w = 0 of a D-scaled distillation loop, 9e-6 above
+    the value found, and one 1e-4 above on a D-scaled F-16 loop), the missed crossings
+    are Hamiltonian eigenvalues pushed off the axis by rounding, so sigma_max is also
+    evaluated (LU) at |Im lambda| of every eigenvalue with |Re lambda| <= near_axis_tol
+    |lambda| (1e-3) at the final level: a value above the peak (1 + agree_tol), like any
+    disagreement, a peak at infinite frequency (D), a pole near the axis or an ab13dd
+    failure, gives :func:`hinf_norm` itself (with its grid guard); so does a loop whose
+    balanced A has cond > ``max_cond`` (1e9): on 219 closed loops (hinfsyn's controllers
+    at 1, 1.01 and 1.2 times the optimum for the paper's, distillation, SLICOT, D-scaled
+    and 60 random plants) the value found this way was below hinf_norm's by more than
+    1e-7 only on loops with balanced cond(A) >= 2.2e10 (by 3e-7 to 2.4e-5); the paper's
+    closed loop has 8.9e6.
+    """
+    import slycot
+
+    A, B, C, D = _matrices(sys)
+    if is_discrete(sys) or A.shape[0] == 0 or B.shape[1] == 0 or C.shape[0] == 0:
+        return hinf_norm(sys, rtol=rtol, axis_tol=axis_tol)
+    poles = np.linalg.eigvals(A)
+    Ab, Bb, Cb = _balanced(A, B, C)
+    if np.any(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles))) or np.linalg.cond(Ab) > max_cond:
+        return hinf_norm(sys, rtol=rtol, axis_tol=axis_tol)
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    try:
+        value, w0 = (float(v) for v in slycot.ab13dd("C", "I", "N", "D", n, m, p, A, np.eye(n), B, C, D,
+                                                      tol=rtol))
+    except (slycot.exceptions.SlycotError, ValueError, ArithmeticError):
+        return hinf_norm(sys, rtol=rtol, axis_tol=axis_tol)
+    sigma_d = float(np.linalg.norm(D, 2)) if D.size else 0.0
+    if not (np.isfinite(w0) and np.isfinite(value)) or value <= sigma_d:
+        return hinf_norm(sys, rtol=rtol, axis_tol=axis_tol)
+    starts = np.array([w0, 0.0])
+    sigmas = _max_singular_values(Ab, Bb, Cb, D, starts)
+    if not abs(sigmas[0] - value) <= agree_tol * value:
+        return hinf_norm(sys, rtol=rtol, axis_tol=axis_tol)
+    start, start_w = float(np.max(sigmas)), float(starts[np.argmax(sigmas)])
+    peak, peak_w = _bruinsma_steinbuch(Ab, Bb, Cb, D, start, start_w, rtol, axis_tol, 100)
+    if peak > start * (1.0 + agree_tol):
+        return hinf_norm(sys, rtol=rtol, axis_tol=axis_tol)
+    suspects = _hamiltonian_eigenvalues(Ab, Bb, Cb, D, (1.0 + 2.0 * rtol) * peak)
+    suspects = np.abs(suspects[np.abs(suspects.real) <= near_axis_tol * np.abs(suspects)].imag)
+    if suspects.size and np.max(_max_singular_values(Ab, Bb, Cb, D, suspects)) > peak * (1.0 + agree_tol):
+        return hinf_norm(sys, rtol=rtol, axis_tol=axis_tol)
+    return peak, peak_w
+
+
+def lft_lower_response(P, K, nmeas: int, ncon: int, w) -> np.ndarray:
+    """F_l(P, K)(jw) from the responses of P and K (LU solves of each balanced system):
+    P11 + P12 K (I - P22 K)^-1 P21, shape (len(w), nz, nw); u = K y as in :func:`lft_lower`.
+
+    A second evaluation of the closed loop that never forms its realization (so it does
+    not share the rounding of F_l(P, K)'s A matrix); continuous time only.
+    """
+    def response(sys):
+        A, B, C, D = _matrices(sys)
+        A, B, C = _balanced(A, B, C)
+        return D + strictly_proper_response(A, B, C, 1j * np.asarray(w, dtype=float), "lu", 0.0)
+
+    Pw, Kw = response(P), response(K)
+    nz, nw = P.noutputs - nmeas, P.ninputs - ncon
+    P11, P12, P21, P22 = Pw[:, :nz, :nw], Pw[:, :nz, nw:], Pw[:, nz:, :nw], Pw[:, nz:, nw:]
+    loop = np.eye(nmeas) - P22 @ Kw
+    return P11 + P12 @ Kw @ np.linalg.solve(loop, P21)
 
 
 def lft_lower(P, K, nmeas: int, ncon: int):
