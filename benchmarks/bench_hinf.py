@@ -4,16 +4,17 @@ For each plant (the paper's pitch-axis plant from the default preset, the
 Skogestad & Postlethwaite distillation RP plant as published in dkpy, the paper's
 weights around the airframe as PRINTED in eqs. 36-37 with its misprints, and the
 D-scaled F-16 plant of the second D-K iteration) it prints, for
-each tool: the best wall time over the repeats, the gamma the tool reports, the
+each tool: the best CPU time over the repeats, the gamma the tool reports, the
 H-infinity norm its controller really achieves (our norms.hinf_norm and, as a second
 opinion, slycot ab13dd via control.linfnorm), whether the closed loop is stable, and
 whether the reported gamma is honest (sigma_max solved in 40-digit arithmetic at the
 peak frequencies found by either norm algorithm <= gamma (1 + rtol)); then the time ratio.
 Then, for the closed loop of each of our controllers, norms.hinf_norm against slycot
 ab13dd (control.linfnorm): time ratio and the two values.  Then where the time of our
-hinfsyn goes on the paper's plant (each phase timed alone, best of the repeats: plant
-preparation, gamma bracketing and narrowing with their Riccati pairs, the central
-controller, and the certificate: closed loop, stability, hinf_norm, spread at the peak).
+hinfsyn goes on the paper's plant (each phase timed alone, CPU, best of the repeats:
+plant preparation, the gamma search with its Riccati pairs, one trial and its parts,
+the central controller, and the certificate: closed loop, stability, the cross-checked
+norm and the spread at the peak).
 Finally norms.freqresp against python-control's frequency_response (5000 frequencies,
 random stable 3x3 systems of 13, 30 and 60 states): time ratio and the largest
 difference from the batched-LU evaluation relative to the response.
@@ -22,7 +23,7 @@ BLAS runs single-threaded for both tools (OPENBLAS_NUM_THREADS=1 unless set): on
 shared 2-core machine, threaded BLAS on these small matrices is dominated by thread
 contention (we measured control.hinfsyn at 17 s instead of 0.5 s on the paper's plant).
 
-Run: python benchmarks/bench_hinf.py [--repeats N]
+Run: python benchmarks/bench_hinf.py [--repeats N] [--profile-only]
 """
 
 from __future__ import annotations
@@ -93,10 +94,11 @@ def closed_loop_report(P, K, nmeas, ncon, reported_gamma):
 
 
 def bench_plant(name, P, nmeas, ncon, repeats):
-    t_ours, ours = best_time(lambda: hinfsyn(P, nmeas, ncon, rtol=RTOL), repeats)
-    t_peer, peer = best_time(lambda: control.hinfsyn(P, nmeas, ncon), 1)
+    cpu = time.process_time        # CPU time: preemption on the shared machine does not inflate it
+    t_ours, ours = best_time(lambda: hinfsyn(P, nmeas, ncon, rtol=RTOL), repeats, cpu)
+    t_peer, peer = best_time(lambda: control.hinfsyn(P, nmeas, ncon), 1, cpu)
     if t_peer < 1.0:      # the machine is shared: take the best of several runs for both
-        t_peer, peer = best_time(lambda: control.hinfsyn(P, nmeas, ncon), repeats)
+        t_peer, peer = best_time(lambda: control.hinfsyn(P, nmeas, ncon), repeats, cpu)
     rows = {
         "robustfdi.hinfsyn": (t_ours, closed_loop_report(P, ours.K, nmeas, ncon, ours.gamma)),
         "control.hinfsyn": (t_peer, closed_loop_report(P, peer[0], nmeas, ncon, float(peer[2]))),
@@ -130,11 +132,17 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=10,
                         help="timing repeats of each tool (the peer once if a run takes > 1 s)")
+    parser.add_argument("--profile-only", action="store_true",
+                        help="only the paper plant's ratio and the table of where the time goes")
     args = parser.parse_args()
     from robustfdi.robust.plant import pitch_axis_plant
     import dkpy
 
     paper = pitch_axis_plant()
+    if args.profile_only:
+        bench_plant("Paper's pitch-axis plant (default preset)", paper.P, paper.nmeas, paper.ncon, args.repeats)
+        profile_phases("Paper's pitch-axis plant", paper.P, paper.nmeas, paper.ncon, args.repeats)
+        return
     distillation = dkpy.example_skogestad2006_p325()
     printed = printed_eq36_plant()
     scaled = dscaled_f16_plant(paper)
@@ -153,23 +161,34 @@ def main():
 
 
 def profile_phases(name, P, nmeas, ncon, repeats):
-    """Where the time of hinfsyn goes: each phase timed alone (best of ``repeats``)."""
-    import scipy.linalg as la
-
+    """Where the time of hinfsyn goes: each phase timed alone (CPU, best of ``repeats``),
+    with its share of the whole call."""
     from robustfdi.robust.hinf import _prepare
+    from robustfdi.robust.hinf_assumptions import check_assumptions, partition_plant
     from robustfdi.robust.hinf_central import central_controller
+    from robustfdi.robust.hinf_feasibility import hamiltonians, solve_at
     from robustfdi.robust.hinf_gamma_search import narrow_bracket
-    from robustfdi.robust.hinf_normalization import restore_controller
-    from robustfdi.robust.norms import freqresp
+    from robustfdi.robust.hinf_normalization import balance, normalize, restore_controller
+    from robustfdi.robust.hinf_riccati import stabilizing_solution
+    from robustfdi.robust.norms import cross_checked_hinf_norm, lft_lower_response
 
     result = hinfsyn(P, nmeas, ncon, rtol=RTOL)
     search = _prepare(P, nmeas, ncon, None, 200)
     bracket = search.bracket(None)
     trials_bracket = len(search.history)
     low, high = narrow_bracket(search, *bracket, 0.25 * RTOL)
+    trials = len(search.history)
+    feasible = sum(t.feasible for t in search.history)
     solution = search.attempt(high)
+    tol = search.tol
+    parts = partition_plant(P, nmeas, ncon)
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = parts
+    normalized = normalize(*parts)
+    Hx, Hy, _, _ = hamiltonians(search.p, high)
+    riccati = dict(axis_tol=tol.axis_tol, basis_cond_tol=tol.basis_cond_tol, residual_tol=tol.residual_tol,
+                   residual_cond_tol=tol.residual_cond_tol, newton_steps=tol.newton_steps, psd_tol=tol.psd_tol)
 
-    def narrowing():
+    def search_alone():
         fresh = _prepare(P, nmeas, ncon, None, 200)
         return narrow_bracket(fresh, *fresh.bracket(None), 0.25 * RTOL)
 
@@ -179,21 +198,33 @@ def profile_phases(name, P, nmeas, ncon, repeats):
 
     closed = lft_lower(P, result.K, nmeas, ncon)
     phases = [
-        ("partition, assumptions, normalization, balancing", lambda: _prepare(P, nmeas, ncon, None, 200)),
-        (f"gamma search ({len(search.history)} Riccati trials; includes the preparation)", narrowing),
+        ("preparation: partition and standing assumptions",
+         lambda: check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, tol.rank_tol, tol.axis_tol)),
+        ("preparation: normalization and balancing (TB01ID)", lambda: balance(normalize(*parts))),
+        (f"gamma search: {trials} trials ({trials_bracket} bracketing, {feasible} feasible), "
+         f"with the preparation", search_alone),
+        ("  one feasible trial (Hamiltonians, X, Y, rho(XY))",
+         lambda: solve_at(search.p, high, search.parrott, tol)),
+        ("    the two Hamiltonians", lambda: hamiltonians(search.p, high)),
+        ("    one Riccati solution (ordered Schur, checks)", lambda: stabilizing_solution(Hx, "X", **riccati)),
         ("central controller and D22 restoration", controller),
         ("certificate: closed loop F_l(P, K)", lambda: lft_lower(P, result.K, nmeas, ncon)),
-        ("certificate: closed-loop stability (eigenvalues)", lambda: la.eigvals(closed.A)),
-        (f"certificate: hinf_norm ({closed.nstates} states)", lambda: hinf_norm(closed)),
-        ("certificate: spread at the peak (freqresp)", lambda: freqresp(closed, [result.peak_frequency],
-                                                                          refine_tol=1e-6)),
+        ("certificate: closed-loop stability (eigenvalues)", lambda: np.linalg.eigvals(closed.A)),
+        (f"certificate: cross-checked H-inf norm ({closed.nstates} states)",
+         lambda: cross_checked_hinf_norm(closed)),
+        ("    of which slycot ab13dd", lambda: control.linfnorm(closed)),
+        ("certificate: spread at the peak (LFT of P and K responses)",
+         lambda: lft_lower_response(P, result.K, nmeas, ncon, [result.peak_frequency])),
+        ("  (grid-guarded hinf_norm, the fallback; not in the total)", lambda: hinf_norm(closed)),
     ]
+    del normalized, Hy
     total, _ = best_time(lambda: hinfsyn(P, nmeas, ncon, rtol=RTOL), repeats, time.process_time)
     print(f"\nWhere the time goes: hinfsyn on the {name} (CPU time, best of {repeats}; total "
-          f"{1e3 * total:.2f} ms; {trials_bracket} of the trials bracket, the rest narrow)")
+          f"{1e3 * total:.2f} ms; indented rows are parts of the row above)")
+    print(f"  {'stage':<72} {'ms':>7}  {'share':>6}")
     for label, function in phases:
         seconds, _ = best_time(function, repeats, time.process_time)
-        print(f"  {label:<66} {1e3 * seconds:7.2f} ms  {100 * seconds / total:5.1f} %")
+        print(f"  {label:<72} {1e3 * seconds:7.2f}  {100 * seconds / total:5.1f} %")
 
 
 def bench_freqresp(repeats, n_frequencies=5000):

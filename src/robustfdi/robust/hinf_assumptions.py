@@ -75,12 +75,12 @@ def check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, rank_tol, axis_tol):
     for lam in _uncontrollable_modes(A.T, C2.T, _unstable(eig_A, axis_tol), rank_tol):
         raise DetectabilityError(f"(C2, A) is not detectable: mode {_format_mode(lam)} is unobservable")
     d_scale = max(1.0, np.linalg.norm(np.block([[D11, D12], [D21, np.zeros((D21.shape[0], D12.shape[1]))]]), 2))
-    s12 = np.linalg.svd(D12, compute_uv=False)
+    U12, s12, V12t = np.linalg.svd(D12)
     if D12.shape[0] < D12.shape[1] or (s12.size and s12[-1] <= rank_tol * d_scale):
         raise RankConditionError(
             f"D12 ({D12.shape[0]}x{D12.shape[1]}) does not have full column rank: "
             f"smallest singular value {s12[-1] if s12.size else 0.0:.3g}")
-    s21 = np.linalg.svd(D21, compute_uv=False)
+    U21, s21, V21 = np.linalg.svd(D21)
     if D21.shape[1] < D21.shape[0] or (s21.size and s21[-1] <= rank_tol * d_scale):
         raise RankConditionError(
             f"D21 ({D21.shape[0]}x{D21.shape[1]}) does not have full row rank: "
@@ -88,16 +88,16 @@ def check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, rank_tol, axis_tol):
     # [A - jwI, B2; C1, D12] loses column rank exactly at the eigenvalues of
     # A - B2 D12^+ C1 that are unobservable through D12perp^T C1 (D12^+ the
     # pseudo-inverse, D12perp an orthonormal basis of the complement of range D12).
-    U12 = np.linalg.svd(D12)[0]
-    A_z = A - B2 @ np.linalg.lstsq(D12, C1, rcond=None)[0]
-    C_z = U12[:, D12.shape[1]:].T @ C1
+    # D12^+ = V12 S12^-1 U12[:, :m2]' and D21^+ = V21[:p2]' S21^-1 U21' (full rank, checked above)
+    m2, p2 = D12.shape[1], D21.shape[0]
+    A_z = A - B2 @ (V12t.T @ ((U12[:, :m2].T @ C1) / s12[:, None]))
+    C_z = U12[:, m2:].T @ C1
     for lam in _uncontrollable_modes(A_z.T, C_z.T, _on_axis(np.linalg.eigvals(A_z), axis_tol), rank_tol):
         raise RankConditionError(
             f"[A - jwI, B2; C1, D12] loses column rank at w = {abs(lam.imag):.6g} rad/s "
             f"(invariant zero {_format_mode(lam)} on the imaginary axis)")
-    V21 = np.linalg.svd(D21)[2]
-    A_y = A - np.linalg.lstsq(D21.T, B1.T, rcond=None)[0].T @ C2
-    B_y = B1 @ V21[D21.shape[0]:].T
+    A_y = A - ((B1 @ V21[:p2].T) / s21[None, :]) @ U21.T @ C2
+    B_y = B1 @ V21[p2:].T
     for lam in _uncontrollable_modes(A_y, B_y, _on_axis(np.linalg.eigvals(A_y), axis_tol), rank_tol):
         raise RankConditionError(
             f"[A - jwI, B1; C2, D21] loses row rank at w = {abs(lam.imag):.6g} rad/s "

@@ -55,19 +55,27 @@ def near_axis_frequency(eigenvalues, axis_tol):
     return float(np.min(np.abs(eigenvalues[on_axis].imag)))
 
 
-def _riccati_residual(X, F, G, Q):
+def _riccati_residual(X, F, G, Q, H_norm=0.0, good_enough=0.0):
     """(relative residual, residual matrix): ||X F + F'X + X G X - Q||_1 relative to
     size = 2 || |X| |F| ||_1 + || |X| |G| |X| ||_1 + ||Q||_1 + ||H||_1 (entrywise absolute
     values: the scale of the rounding errors of the residual's own evaluation, so that
     the measure does not depend on cancellation inside X G X; ||H||_1, the rounding
     level of Q formed with cancellation, keeps a solution that is zero in exact
-    arithmetic from being judged by the ratio of two rounding errors)."""
+    arithmetic from being judged by the ratio of two rounding errors).
+
+    size >= ||H||_1 (the last term bounds it from above), so when the residual relative
+    to ``H_norm`` = ||H||_1 is already at most ``good_enough``, that upper bound of the
+    relative residual is returned without forming size (most trials: 2e-15 against an
+    allowed 1e-8 on the paper's plant)."""
     XF, XGX = X @ F, X @ G @ X
     residual = XF + XF.T + XGX - Q
+    residual_norm = _norm1(np.abs(residual))
+    if H_norm > 0 and residual_norm <= good_enough * H_norm:
+        return residual_norm / H_norm, residual
     absX, absF, absG, absQ = np.abs(X), np.abs(F), np.abs(G), np.abs(Q)
     h_norm = _norm1(absF) + _norm1(absQ), _norm1(absG) + absF.sum(axis=1).max()
     size = 2.0 * _norm1(absX @ absF) + _norm1(absX @ absG @ absX) + _norm1(absQ) + max(h_norm)
-    return _norm1(np.abs(residual)) / max(size, np.finfo(float).tiny), residual
+    return residual_norm / max(size, np.finfo(float).tiny), residual
 
 
 def _norm1(M):
@@ -122,16 +130,17 @@ def stabilizing_solution(H, name, *, axis_tol, basis_cond_tol, residual_tol, res
     # A weight pole at -1e-6 beside dynamics at 1e2 gives kappa ~ 1e8, and no double-
     # precision X has a relative residual below about eps kappa.
     stable = eigenvalues[eigenvalues.real < 0]
-    kappa = _norm1(np.abs(H)) / max(2.0 * np.min(np.abs(stable.real)), np.finfo(float).tiny)
+    H_norm = _norm1(np.abs(H))
+    kappa = H_norm / max(2.0 * np.min(np.abs(stable.real)), np.finfo(float).tiny)
     allowed = max(residual_tol, residual_cond_tol * np.finfo(float).eps * kappa)
-    relative, residual = _riccati_residual(X, F, G, Q)
+    relative, residual = _riccati_residual(X, F, G, Q, H_norm, allowed)
     for _ in range(newton_steps):
         if relative <= allowed:
             break
         # Newton (Kleinman) refinement: (F + G X)' dX + dX (F + G X) = -residual
         step = la.solve_continuous_lyapunov((F + G @ X).T, -residual)
         X = X + 0.5 * (step + step.T)
-        relative, residual = _riccati_residual(X, F, G, Q)
+        relative, residual = _riccati_residual(X, F, G, Q, H_norm, allowed)
         eig = np.linalg.eigvalsh(X)
     if not relative <= allowed:
         raise RiccatiFailure(f"{name}: Riccati residual {relative:.2g} (relative) exceeds {allowed:.2g}")

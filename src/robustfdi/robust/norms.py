@@ -81,7 +81,7 @@ def _hamiltonian_eigenvalues(A, B, C, D, gamma):
     return np.linalg.eigvals(H)
 
 
-def _imaginary_axis_frequencies(A, B, C, D, gamma, axis_tol):
+def _imaginary_axis_frequencies(A, B, C, D, gamma, axis_tol, spectrum=None):
     """Nonnegative frequencies w where some singular value of G(jw) equals gamma.
 
     They are the imaginary eigenvalues of the Hamiltonian matrix (Boyd et al. 1989)
@@ -97,8 +97,11 @@ def _imaginary_axis_frequencies(A, B, C, D, gamma, axis_tol):
     Hamiltonian matrix contains for every eigenvalue off the axis, is missing (no
     other eigenvalue is closer to it than |Re lambda|).  A spurious candidate only
     refines the partition of the frequency axis and cannot make the result wrong.
+    ``spectrum`` (a list) receives the Hamiltonian's eigenvalues.
     """
     eig = _hamiltonian_eigenvalues(A, B, C, D, gamma)
+    if spectrum is not None:
+        spectrum.append(eig)
     on_axis = np.abs(eig.real) <= axis_tol * np.maximum(1.0, np.abs(eig))
     distance = np.abs(eig[None, :] + eig.conj()[:, None])    # |lambda_j - (-conj(lambda_i))|
     np.fill_diagonal(distance, np.inf)
@@ -296,12 +299,13 @@ def _check_frequencies(poles: np.ndarray) -> np.ndarray:
     return np.unique(grid[grid >= 0])
 
 
-def _bruinsma_steinbuch(A, B, C, D, peak, peak_w, rtol, axis_tol, max_iter):
+def _bruinsma_steinbuch(A, B, C, D, peak, peak_w, rtol, axis_tol, max_iter, spectrum=None):
     """Raise the lower bound (peak, peak_w) until the Hamiltonian at (1 + 2 rtol) peak
-    has no imaginary eigenvalue (Bruinsma & Steinbuch 1990, quadratically convergent)."""
+    has no imaginary eigenvalue (Bruinsma & Steinbuch 1990, quadratically convergent).
+    ``spectrum`` (a list) receives each Hamiltonian's eigenvalues, the last at the final level."""
     for _ in range(max_iter):
         gamma = (1.0 + 2.0 * rtol) * peak
-        crossings = _imaginary_axis_frequencies(A, B, C, D, gamma, axis_tol)
+        crossings = _imaginary_axis_frequencies(A, B, C, D, gamma, axis_tol, spectrum)
         # G(-jw) = conj(G(jw)): the interval (-w1, w1) is represented by (0, w1).
         edges = np.unique(np.concatenate(([0.0], crossings)))
         if edges.size < 2:
@@ -386,10 +390,11 @@ def cross_checked_hinf_norm(sys, *, rtol: float = 1e-8, axis_tol: float = 1e-7, 
     if not abs(sigmas[0] - value) <= agree_tol * value:
         return hinf_norm(sys, rtol=rtol, axis_tol=axis_tol)
     start, start_w = float(np.max(sigmas)), float(starts[np.argmax(sigmas)])
-    peak, peak_w = _bruinsma_steinbuch(Ab, Bb, Cb, D, start, start_w, rtol, axis_tol, 100)
+    spectrum = []
+    peak, peak_w = _bruinsma_steinbuch(Ab, Bb, Cb, D, start, start_w, rtol, axis_tol, 100, spectrum)
     if peak > start * (1.0 + agree_tol):
         return hinf_norm(sys, rtol=rtol, axis_tol=axis_tol)
-    suspects = _hamiltonian_eigenvalues(Ab, Bb, Cb, D, (1.0 + 2.0 * rtol) * peak)
+    suspects = spectrum[-1]
     suspects = np.abs(suspects[np.abs(suspects.real) <= near_axis_tol * np.abs(suspects)].imag)
     if suspects.size and np.max(_max_singular_values(Ab, Bb, Cb, D, suspects)) > peak * (1.0 + agree_tol):
         return hinf_norm(sys, rtol=rtol, axis_tol=axis_tol)
