@@ -7,7 +7,7 @@ Zhou, Doyle & Glover 1996, sec. 11.6; Skogestad & Postlethwaite 2005, sec. 8.12)
 1. **K step**: with the D scales fixed as stable, minimum-phase transfer functions,
    synthesize the H∞ controller of the scaled plant ``D_L P D_R⁻¹``
    (:func:`robustfdi.robust.hinf.hinfsyn`; ``γ`` achieved is certified by the independent
-   :func:`robustfdi.robust.norms.hinf_norm`).
+   :func:`robustfdi.robust.norms.cross_checked_hinf_norm`).
 2. **μ step**: μ bounds of the *unscaled* closed loop ``F_l(P, K)`` on a frequency grid
    (:func:`robustfdi.robust.mu.mussv`), with the optimal scalings ``d_i(ω)``.
 3. **D step**: fit each ``d_i(ω)`` by a stable, minimum-phase rational ``d̂_i(s)``

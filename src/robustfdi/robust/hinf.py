@@ -65,11 +65,12 @@ Module layout (one concept each):
    (1 + 3 rtol/4, 1 + rtol): every candidate stays within rtol of the largest
    infeasible gamma.  Each closed loop is
    checked stable and its H-infinity norm computed by the independent
-   :func:`robustfdi.robust.norms.hinf_norm`; the first controller with
-   ``achieved_norm + spread <= gamma (1 + rtol)`` is returned, else
-   VerificationError (``spread``: the difference of hinf_norm's LU value and a
-   modal or Schur evaluation (``freqresp``) at the peak, the rounding noise of
-   sigma_max on ill-conditioned closed loops).
+   :func:`robustfdi.robust.norms.cross_checked_hinf_norm` (hinf_norm's Hamiltonian
+   iteration cross-checked by slycot ab13dd, the grid-guarded hinf_norm where they
+   disagree); the first controller with ``achieved_norm + spread <= gamma (1 + rtol)``
+   is returned, else VerificationError (``spread``: the difference of the LU value at
+   the peak and the lower LFT of the responses of P and K there, the rounding noise
+   of sigma_max on ill-conditioned closed loops).
 """
 
 from __future__ import annotations
