@@ -1,4 +1,9 @@
-"""Time the whole `robustfdi reproduce` (target: under 60 s on 2 cores), step by step.
+"""Time the whole `robustfdi reproduce` (target: 8 s, issue 11 item 4), step by step.
+
+Prints the wall time from process start to exit, the child's CPU time (user + system,
+which preemption on the shared machine does not inflate) and the study's own per-step
+wall times (results.json ``timings_s``); ``--profile`` adds the CPU time of each step
+and of the heaviest functions inside it (cProfile with the CPU clock, in-process).
 
 Also times our exact linear closed-loop simulation (mixed-hold matrix exponential)
 against python-control's `forced_response` on the same closed loop and scenario, and
@@ -9,6 +14,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -18,23 +25,27 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
-TARGET_S = 60.0
+TARGET_S = 8.0
 
 
 def bench_reproduce(preset: str) -> Path:
     out = Path(tempfile.mkdtemp(prefix="bench_reproduce_"))
     start = time.perf_counter()
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     command = [sys.executable, "-c", "import sys; from robustfdi.cli import main; sys.exit(main())",
                "reproduce", "--preset", preset, "--out", str(out), "--quiet"]
     completed = subprocess.run(command, capture_output=True, text=True)
     wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     print(completed.stdout)
     if completed.returncode not in (0, 1):
         print(completed.stderr, file=sys.stderr)
         raise SystemExit(f"reproduce failed with exit code {completed.returncode}")
     results = json.loads((out / "results.json").read_text())
-    print(f"robustfdi reproduce --preset {preset}: {wall:.1f} s wall (process start to exit), "
-          f"target {TARGET_S:.0f} s -> ratio {wall / TARGET_S:.2f} of the target")
+    print(f"robustfdi reproduce --preset {preset}: {wall:.1f} s wall (process start to exit), {cpu:.1f} s CPU, "
+          f"target {TARGET_S:.0f} s -> ratio {wall / TARGET_S:.2f} (wall), {cpu / TARGET_S:.2f} (CPU) of the target; "
+          f"load average {os.getloadavg()[0]:.1f}")
     for step, seconds in results["timings_s"].items():
         print(f"  {step:<10} {seconds:8.2f} s")
     return out
@@ -85,12 +96,49 @@ def bench_linear_simulation(out: Path, repeats: int = 5):
           f"max |q_ours - q_peer| = {np.max(np.abs(run['q'] - q_fine)):.2e} deg/s")
 
 
+STEP_PREFIX = "_step_"
+
+
+def profile_steps(preset: str, top: int = 6):
+    """CPU time of each study step and of its heaviest functions (cProfile, CPU clock)."""
+    import cProfile
+    import pstats
+
+    from robustfdi.cli import main as cli_main
+
+    out = Path(tempfile.mkdtemp(prefix="bench_reproduce_profile_"))
+    profiler = cProfile.Profile(time.process_time)
+    profiler.enable()
+    try:
+        cli_main(["reproduce", "--preset", preset, "--out", str(out), "--quiet"])
+    except SystemExit:
+        pass
+    profiler.disable()
+    stats = pstats.Stats(profiler).stats
+    total = sum(t for (_, _, name), (_, _, t, _, _) in stats.items() if name == "run_study")
+    print(f"\nCPU per step under cProfile (inflated by the profiler; run_study {total:.1f} s):")
+    steps = sorted(((ct, name) for (_, _, name), (_, _, _, ct, _) in stats.items()
+                    if name.startswith(STEP_PREFIX)), reverse=True)
+    for seconds, name in steps:
+        print(f"  {name[len(STEP_PREFIX):]:<12} {seconds:7.2f} s  {100 * seconds / total:5.1f} %")
+    print(f"  heaviest functions (cumulative CPU, top {top} outside the study driver):")
+    skip = {"run_study", "main", "_run_reproduce", "<module>"} | {name for _, name in steps}
+    ranked = sorted(((ct, f"{Path(file).parent.name}/{Path(file).name}:{name}")
+                     for (file, _, name), (_, _, _, ct, _) in stats.items()
+                     if "robustfdi" in file and name not in skip), reverse=True)
+    for seconds, label in ranked[:top]:
+        print(f"    {label:<60} {seconds:7.2f} s")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--preset", default="paper")
+    parser.add_argument("--profile", action="store_true", help="also the CPU time per step (in-process cProfile)")
     args = parser.parse_args()
     out = bench_reproduce(args.preset)
     bench_linear_simulation(out)
+    if args.profile:
+        profile_steps(args.preset)
 
 
 if __name__ == "__main__":
