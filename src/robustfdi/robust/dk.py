@@ -367,15 +367,16 @@ def dksyn(P: control.StateSpace, nmeas: int, ncon: int, blocks, *, max_iter: int
         curvature factor (see ``_d_step``).
     progress : callable receiving each finished :class:`DKIteration`.
     fit_options : extra keyword arguments for ``dscale.select_magnitude_fit``; the
-        defaults here are ``starts`` 2 (not 7: each fit is also warm-started from the
-        previous iteration's fit of the same order; with 2 and 7 the paper's plant
-        reaches 1.35942 both ways, the distillation iterates agree to 1e-4, and the D
-        steps take about half the time) and ``ftol`` 1e-6 (not 1e-8: the local fits stop
-        when a step gains less than 1e-6 of the weighted log-error; measured in one run
-        on the loaded machine: the paper's plant 1.359414 against 1.359422, same orders
-        19 and 13 after reduction, CPU 4.7 s against 5.4 s; the S&P distillation test
-        case 1.0140 against 1.0150 after 8 iterations, CPU 5.7 s against 12.0 s).  ``starts``
-        1 kept the paper's result (1.359422) but left distillation at 1.0237.
+        default ``starts`` is 2 here (not 7): each fit is also warm-started from the
+        previous iteration's fit of the same order; measured with 2 and 7: the paper's
+        plant reaches 1.35942 both ways, the distillation iterates agree to 1e-4, and the
+        D steps take about half the time.  ``{"ftol": 1e-6}`` (the local fits stop when a
+        step gains less than 1e-6, not 1e-8) took the S&P distillation test case (8
+        iterations) to 1.0140 instead of 1.0150 in 5.7 s instead of 12.0 s CPU, and the
+        paper's plant to 1.359414 instead of 1.359422 (orders 19 and 13 unchanged); it is
+        not the default because it moves the study's downstream numbers in the 4th digit
+        (elevator peak 1.2520 -> 1.2534 deg) with no measured gain on the paper's plant
+        (6.14 s CPU with it, 6.05 s without, in one benchmarks/bench_dk.py run).
     initial_dscales : optional D scales (one stable, minimum-phase, biproper SISO
         ``StateSpace`` per block, e.g. constants) for iteration 1's K step, which is then
         the H∞ design of the scaled plant instead of the plain one.
@@ -388,7 +389,7 @@ def dksyn(P: control.StateSpace, nmeas: int, ncon: int, blocks, *, max_iter: int
     dims, w = _validate(P, nmeas, ncon, blocks, max_iter, max_dscale_order, tol, gamma_factor, w)
     if initial_dscales is not None and len(initial_dscales) != len(dims):
         raise InputError(f"initial_dscales needs one D scale per block ({len(dims)}), got {len(initial_dscales)}")
-    fit_options = {"starts": 2, "ftol": 1e-6, **(fit_options or {})}
+    fit_options = {"starts": 2, **(fit_options or {})}
     records: list[DKIteration] = []
     best = None
     best_index = -1
