@@ -7,7 +7,7 @@ Zhou, Doyle & Glover 1996, sec. 11.6; Skogestad & Postlethwaite 2005, sec. 8.12)
 1. **K step**: with the D scales fixed as stable, minimum-phase transfer functions,
    synthesize the H∞ controller of the scaled plant ``D_L P D_R⁻¹``
    (:func:`robustfdi.robust.hinf.hinfsyn`; ``γ`` achieved is certified by the independent
-   :func:`robustfdi.robust.norms.hinf_norm`).
+   :func:`robustfdi.robust.norms.cross_checked_hinf_norm`).
 2. **μ step**: μ bounds of the *unscaled* closed loop ``F_l(P, K)`` on a frequency grid
    (:func:`robustfdi.robust.mu.mussv`), with the optimal scalings ``d_i(ω)``.
 3. **D step**: fit each ``d_i(ω)`` by a stable, minimum-phase rational ``d̂_i(s)``
@@ -370,7 +370,13 @@ def dksyn(P: control.StateSpace, nmeas: int, ncon: int, blocks, *, max_iter: int
         default ``starts`` is 2 here (not 7): each fit is also warm-started from the
         previous iteration's fit of the same order; measured with 2 and 7: the paper's
         plant reaches 1.35942 both ways, the distillation iterates agree to 1e-4, and the
-        D steps take about half the time.
+        D steps take about half the time.  ``{"ftol": 1e-6}`` (the local fits stop when a
+        step gains less than 1e-6, not 1e-8) took the S&P distillation test case (8
+        iterations) to 1.0140 instead of 1.0150 in 5.7 s instead of 12.0 s CPU, and the
+        paper's plant to 1.359414 instead of 1.359422 (orders 19 and 13 unchanged); it is
+        not the default because it moves the study's downstream numbers in the 4th digit
+        (elevator peak 1.2520 -> 1.2534 deg) with no measured gain on the paper's plant
+        (6.14 s CPU with it, 6.05 s without, in one benchmarks/bench_dk.py run).
     initial_dscales : optional D scales (one stable, minimum-phase, biproper SISO
         ``StateSpace`` per block, e.g. constants) for iteration 1's K step, which is then
         the H∞ design of the scaled plant instead of the plain one.
