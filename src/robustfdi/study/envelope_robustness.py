@@ -6,7 +6,7 @@ many points (Skogestad & Postlethwaite sec. 8.10 for the three tests):
 
 * **RS** (one 1x1 complex block: μ = |M11|) and **NP** (one full block: μ = σ̄(M22)) peak
   at the frequency of the H-infinity norms ||M11||∞ and ||M22||∞ (Bruinsma-Steinbuch,
-  :func:`robustfdi.robust.norms.hinf_norm`: the supremum over *all* frequencies, to
+  :func:`robustfdi.robust.norms.cross_checked_hinf_norm`: the supremum over *all* frequencies, to
   2·1e-8 relative).  μ bounds (:func:`robustfdi.robust.mu.mussv`) are evaluated at that
   frequency, and the upper bound must equal the norm to ``check_rtol``.
 * **RP** (the full structure) is bracketed on a log grid (:data:`MU_OPTIONS`
@@ -61,7 +61,7 @@ def fixed_design(plant, K, *, stability_margin: float, check_rtol: float, mu_opt
     Raises VerificationError if a certificate fails, InputError for an unknown option.
     """
     from robustfdi.robust.mu_analysis import _default_grid
-    from robustfdi.robust.norms import hinf_norm, lft_lower
+    from robustfdi.robust.norms import cross_checked_hinf_norm, lft_lower
     from robustfdi.robust.plant import split_closed_loop
 
     options = _options(mu_options)
@@ -79,7 +79,8 @@ def fixed_design(plant, K, *, stability_margin: float, check_rtol: float, mu_opt
     nd, ne = plant.n_uncertainty_inputs, plant.n_uncertainty_outputs
     m11, _, _, m22 = split_closed_loop(plant, closed)
     clock.lap("closed_loop")
-    norms = {"M": hinf_norm(closed), "M11": hinf_norm(m11), "M22": hinf_norm(m22)}
+    norms = {"M": cross_checked_hinf_norm(closed), "M11": cross_checked_hinf_norm(m11),
+             "M22": cross_checked_hinf_norm(m22)}
     clock.lap("norms")
     # the RP peak lies within 4e-3 decades of the NP norm's peak on the paper's 24-point grid
     # (mu_RP exceeds mu_NP, the larger sub-block's mu there, by 0.002-2.5 %): refinement ladders
