@@ -425,10 +425,10 @@ def test_a_failed_candidate_falls_back_without_sinking_the_call(monkeypatch):
     original = mu_bounds._subspace_lower
 
     def corrupted(*args):
-        val, Q, lam, b, w = original(*args)
+        (val, Q, lam, b, w), sigma_max = original(*args)
         Q = Q.copy()
         Q[:1, 0, 3] = 0.5          # off the block structure at the first frequency
-        return val, Q, lam, b, w
+        return (val, Q, lam, b, w), sigma_max
 
     monkeypatch.setattr(mu_bounds, "_subspace_lower", corrupted)
     b = mussv(M, blocks)

@@ -23,8 +23,9 @@ from robustfdi.robust.mu_lower import (accurate_rayleigh, complex_power_iteratio
                                        singular_subspace_candidates, structured_unitary)
 from robustfdi.robust.mu_lower_mixed import mixed_lower_bound
 from robustfdi.robust.mu_structure import BlockStructure
-from robustfdi.robust.mu_upper import (DScaling, GScaling, dg_matrix, minimize_dg_bound, minimize_dscaled_norm,
-                                       perron_start, power_iteration_start, ynd_certificate)
+from robustfdi.robust.mu_scaling import DScaling, GScaling, osborne_start, perron_start
+from robustfdi.robust.mu_upper import minimize_dscaled_norm, power_iteration_start
+from robustfdi.robust.mu_upper_mixed import dg_matrix, minimize_dg_bound, ynd_certificate
 
 __all__ = ["MuBounds", "mussv"]
 
@@ -102,13 +103,12 @@ def _complex_upper(st: BlockStructure, M: np.ndarray, rtol: float, gap_rtol: flo
     """Optimized scalings x (nw, P) for the complex D-scaled bound, with neighbour warm starts,
     and the power iteration's lower-bound candidate (None unless it started the scalings).
 
-    Full-block structures start from the scalings of the power iteration's fixed point
-    (:func:`power_iteration_start`), which are optimal where it reaches μ; the others from the
-    Perron scalings."""
+    Structures of full and 1×1 blocks start from the block Osborne balancing
+    (:func:`osborne_start`, elementwise and cheap), the others from the Perron scalings."""
     scaling = DScaling(st)
     candidate = None
-    if np.all(st.full) and len(st) > 1:
-        x0, candidate = power_iteration_start(st, M)
+    if scaling.scalar:
+        x0 = osborne_start(st, M)
     else:
         x0 = scaling.from_scalars(perron_start(st, M))
     upper, x, certified = minimize_dscaled_norm(st, M, x0, rtol=rtol, gap_rtol=gap_rtol)
@@ -122,8 +122,7 @@ def _complex_upper(st: BlockStructure, M: np.ndarray, rtol: float, gap_rtol: flo
             idx = idx[~certified[idx]]
             if idx.size == 0:
                 continue
-            parts = scaling.blocks_of(cand[idx])
-            val = _sigma_max(st.assemble(parts, "left") @ M[idx] @ st.assemble(scaling.inverse_blocks(parts), "right"))
+            val = _sigma_max(scaling.scaled(M[idx], cand[idx]))
             redo = idx[val < upper[idx] * (1.0 - 1e-6)]
             if redo.size:
                 u2, x2, _ = minimize_dscaled_norm(st, M[redo], cand[redo], rtol=rtol, gap_rtol=gap_rtol)
@@ -136,9 +135,9 @@ def _subspace_lower(st, M, Dl, Dr):
     """The best structured Q from the optimally scaled matrix's leading singular vectors
     (:func:`singular_subspace_candidates`): (ρ-value, Q, λ, b, w) (:func:`eigen_score`) with
     (b, w) the vectors in M's own coordinates (b an eigenvector estimate of MQ, and a
-    power-iteration start)."""
+    power-iteration start), and σ̄(A), the upper bound at these scalings (the same SVD)."""
     A = Dl @ M @ np.linalg.inv(Dr)
-    U, _, Vh = np.linalg.svd(A, full_matrices=False)
+    U, s, Vh = np.linalg.svd(A, full_matrices=False)
     nw = M.shape[0]
     best, Q_best = np.full(nw, -1.0), np.zeros((nw, st.n_out, st.n_in), dtype=complex)
     lam_best = np.zeros(nw, dtype=complex)
@@ -151,7 +150,7 @@ def _subspace_lower(st, M, Dl, Dr):
         k = val > best
         best[k], Q_best[k], lam_best[k], b_best[k] = val[k], Q[k], lam[k], b[k]
         w_best[k] = np.einsum("kij,kj->ki", Dr[k], v[k])
-    return best, Q_best, lam_best, b_best, w_best
+    return (best, Q_best, lam_best, b_best, w_best), s[:, 0]
 
 
 def _power_starts(st, b0, w0, starts, rng):
@@ -165,6 +164,20 @@ def _power_starts(st, b0, w0, starts, rng):
         yield b, w
 
 
+def _sigma_max_2x2(A: np.ndarray) -> np.ndarray:
+    """σ̄ of 2×2 matrices in closed form: σ̄² = (‖A‖_F² + sqrt(‖A‖_F⁴ − 4|det A|²))/2, the
+    larger root of σ⁴ − ‖A‖_F² σ² + |det A|² = 0 (the discriminant written as
+    (|a|²+|b|²−|c|²−|d|²)² + 4|a c̄ + b d̄|², a sum of squares, so it never cancels below 0)."""
+    big = np.max(np.abs(A), axis=(1, 2))
+    unit = np.where(big > 0, big, 1.0)
+    A = A / unit[:, None, None]               # squares of entries near 1e200 would overflow
+    a, b, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
+    sq = lambda z: z.real ** 2 + z.imag ** 2  # noqa: E731
+    frob = sq(a) + sq(b) + sq(c) + sq(d)
+    disc = (sq(a) + sq(b) - sq(c) - sq(d)) ** 2 + 4.0 * sq(a * np.conj(c) + b * np.conj(d))
+    return unit * np.sqrt(0.5 * (frob + np.sqrt(disc)))
+
+
 def structured_norm(st, Delta: np.ndarray) -> np.ndarray:
     """σ̄ of the block-diagonal Δ (nw, ΣR, ΣC) as the largest σ̄ of its blocks: the Frobenius
     norm of a block with one row or column, else its largest singular value (the part off
@@ -174,6 +187,8 @@ def structured_norm(st, Delta: np.ndarray) -> np.ndarray:
         sub = Delta[:, blk.cols, blk.rows]
         if min(blk.n_out, blk.n_in) == 1:
             norm = np.sqrt(np.sum(sub.real ** 2 + sub.imag ** 2, axis=(1, 2)))
+        elif blk.n_out == blk.n_in == 2:
+            norm = _sigma_max_2x2(sub)
         else:
             norm = _sigma_max(sub)
         out = np.maximum(out, norm)
@@ -334,8 +349,8 @@ def mussv(M, blocks, *, upper_rtol: float = 1e-14, gap_rtol: float = 1e-11, lowe
     """
     st = BlockStructure(blocks)
     Mb = st.check_matrix(M)
-    # μ(sM) = s μ(M) for s > 0: work on σ̄(M) = 1 so that nothing under- or overflows
-    scale = _sigma_max(Mb)
+    # μ(sM) = s μ(M) for s > 0: work on max|M_ij| = 1 so that nothing under- or overflows
+    scale = np.max(np.abs(Mb), axis=(1, 2))
     scale = np.where(scale > 0, scale, 1.0)
     options = dict(upper_rtol=upper_rtol, gap_rtol=gap_rtol, lower_iterations=lower_iterations,
                    lower_starts=lower_starts,
@@ -359,11 +374,10 @@ def _bounds(st, Mb, *, upper_rtol, gap_rtol, lower_iterations, lower_starts, ver
     scaling, x, start = _complex_upper(cst, Mb, upper_rtol, None if st.has_real else gap_rtol, warm_start)
     D_blocks = scaling.hermitian_blocks(x)
     Dl, Dr = st.assemble(D_blocks, "left"), st.assemble(D_blocks, "right")
-    upper = _sigma_max(Dl @ Mb @ np.linalg.inv(Dr))
     G = (np.zeros((nw, st.n_in, st.n_in)), np.zeros((nw, st.n_in, st.n_out)),
          np.zeros((nw, st.n_out, st.n_out)))
 
-    lower, Q_best, lam_best, b_best, w_best = _subspace_lower(cst, Mb, Dl, Dr)
+    (lower, Q_best, lam_best, b_best, w_best), upper = _subspace_lower(cst, Mb, Dl, Dr)
     if start is not None:
         better = start[0] > lower
         for target, source in zip((lower, Q_best, lam_best, b_best, w_best), start):
@@ -461,7 +475,7 @@ def _mixed_upper(st, M, x_complex, rtol, certificate_rtol, g0=None, strict=True)
     if np.any(zero):
         # no G certificate in the YND form for β = 0: λ_max(H) ≤ 0 itself certifies μ ≤ β for
         # every β > 0 (H − β² I is then negative definite), i.e. μ = 0
-        _, _, _, _, H = dg_matrix(DScaling(st), GScaling(st), M[zero],
+        _, _, H = dg_matrix(DScaling(st), GScaling(st), M[zero],
                                       np.concatenate([x_d[zero], g[zero]], axis=1))
         uncertified = np.linalg.eigvalsh(H)[:, -1] > 0
         if np.any(uncertified) and strict:

@@ -1,0 +1,202 @@
+"""Batched Newton minimization of the smoothed D-scaled norm for diagonal scalings.
+
+For a structure whose every block is full or 1×1 (:attr:`DScaling.scalar`) the scaled
+matrix is elementwise, ``A_rc(x) = M_rc · exp(x_{b(r)} − x_{b(c)})`` (``b`` the block of a
+row or column), so ``∂A/∂x_i = S_i ∘ A`` with ``S_i[r, c] = [b(r) = i] − [b(c) = i]``.  The
+log-sum-exp surrogate of :mod:`robustfdi.robust.mu_upper`,
+
+    f_t(x) = (1/t) log Σ_k σ_k(A)^t = (1/t) log F + ½ log c,   F = Σ_k (λ_k/c)^{t/2},
+
+(λ_k the eigenvalues of the Gram matrix ``A Aᴴ``, ``c = λ_max``) has the exact Hessian of a
+spectral function (Daleckii–Krein; Bhatia, *Matrix Analysis*, thm. V.3.3; Lewis &
+Overton 1996, sec. 5):
+
+    ∂²F/∂x_i∂x_j = Σ_k ψ(λ_k) (Ĝ_ij)_kk + Σ_kl ψ^[1](λ_k, λ_l) (Ĝ_i)_kl (Ĝ_j)_lk,
+
+with ``ψ = dF/dλ``, ``ψ^[1]`` its first divided difference and ``Ĝ_i``, ``Ĝ_ij`` the first
+and second derivatives of the Gram matrix in its eigenbasis.  A damped Newton step on
+the ``b − 1`` free scalings (the last block fixes the gauge) then converges in a few
+steps per sharpness stage where BFGS needs tens: every step is one batched ``eigh`` of
+the whole active batch plus ``O(b²)`` small matrix products.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robustfdi.robust.mu_bfgs import PARAMETER_LIMIT
+from robustfdi.robust.mu_scaling import DScaling
+
+__all__ = ["newton_dscaled_norm"]
+
+# Armijo constant and backtracking factor of the damped Newton step; steps tried per iteration.
+_ARMIJO = 1e-4
+_BACKTRACK = 0.25
+_MAX_BACKTRACKS = 8
+# Largest change of a log-scaling in one Newton step (a trust region on the quadratic model).
+_MAX_STEP = 2.0
+# Below this relative separation log(a/b) of two eigenvalues the divided difference of ψ
+# is evaluated through expm1 (the plain quotient cancels).
+_CLOSE = 0.5
+
+
+def _log_expm1(z):
+    """log(e^z − 1) for z > 0, without overflow for large z."""
+    return z + np.log(-np.expm1(-z))
+
+
+def _divided_difference(u, kappa):
+    """D_kl = (u_k^κ − u_l^κ)/(u_k − u_l) (κ u^(κ−1) on the diagonal) for u in [0, 1], batched."""
+    hi = np.maximum(u[:, :, None], u[:, None, :])
+    lo = np.minimum(u[:, :, None], u[:, None, :])
+    safe_lo = np.maximum(lo, 1e-300)
+    delta = np.log(np.maximum(hi, 1e-300)) - np.log(safe_lo)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        far = np.exp(kappa * np.log(np.maximum(hi, 1e-300))) * -np.expm1(-kappa * delta) / np.maximum(hi - lo, 1e-300)
+        near_log = np.where(delta > 1e-14, _log_expm1(kappa * np.maximum(delta, 1e-300))
+                            - _log_expm1(np.maximum(delta, 1e-300)), np.log(kappa))
+        near = np.exp((kappa - 1.0) * np.log(safe_lo) + near_log)
+    return np.where(delta > _CLOSE, far, near)
+
+
+class _ScaledGram:
+    """The block patterns S_i of a scalar-scaled structure, on the smaller Gram side."""
+
+    def __init__(self, scaling: DScaling):
+        st = scaling.structure
+        self.scaling = scaling
+        self.transpose = st.n_in > st.n_out
+        b = len(st)
+        rows = (st.in_block[None, :] == np.arange(b)[:, None]).astype(float)     # (b, ΣC)
+        cols = (st.out_block[None, :] == np.arange(b)[:, None]).astype(float)    # (b, ΣR)
+        S = rows[:, :, None] - cols[:, None, :]                                    # (b, ΣC, ΣR)
+        free = S[:-1]                                   # the last block fixes the gauge
+        self.S = np.swapaxes(free, 1, 2) if self.transpose else free
+        p = self.S.shape[0]
+        self.pairs = [(i, j) for i in range(p) for j in range(i, p)]
+
+    def evaluate(self, M, x, t):
+        """(f_t, ∇f_t, ∇²f_t, log σ̄, log(σ₂/σ̄)) at each row of x (nw, b), with respect to x[:, :-1]."""
+        A = self.scaling.scaled(M, x)
+        if self.transpose:
+            A = np.conj(np.swapaxes(A, 1, 2))
+        lam, V = np.linalg.eigh(A @ np.conj(np.swapaxes(A, 1, 2)))
+        c = np.maximum(lam[:, -1], 1e-150)          # c² stays a normal number
+        u = np.clip(lam / c[:, None], 0.0, 1.0)
+        u[:, -1] = 1.0                    # also where A = 0 (λ_max = 0 < c)
+        kappa = 0.5 * t - 1.0
+        with np.errstate(divide="ignore", under="ignore"):
+            power = np.exp(0.5 * t * np.log(np.maximum(u, 1e-300)))               # u^{t/2}
+        F = np.sum(power, axis=1)
+        psi = 0.5 * t * power / np.maximum(u, 1e-300) / c[:, None]                 # dF/dλ_k
+        psi1 = 0.5 * t * _divided_difference(u, kappa) / (c * c)[:, None, None]   # ψ^[1]
+        VH = np.conj(np.swapaxes(V, 1, 2))
+        Y = VH @ A
+        Yi = [VH @ (Si * A) for Si in self.S]
+        Gi = []
+        for Yk in Yi:
+            P = Yk @ np.conj(np.swapaxes(Y, 1, 2))
+            Gi.append(P + np.conj(np.swapaxes(P, 1, 2)))
+        p = len(Yi)
+        grad_F = np.stack([np.einsum("kaa,ka->k", G.real, psi) for G in Gi], axis=1)
+        hess_F = np.empty((x.shape[0], p, p))
+        for i, j in self.pairs:
+            Yij = VH @ ((self.S[i] * self.S[j]) * A)
+            diag = 2.0 * np.real(np.sum(Yij * np.conj(Y) + Yi[i] * np.conj(Yi[j]), axis=2))
+            second = np.einsum("ka,ka->k", diag, psi)
+            coupling = np.real(np.einsum("kab,kab,kba->k", psi1, Gi[i], Gi[j]))
+            hess_F[:, i, j] = hess_F[:, j, i] = second + coupling
+        f = np.log(F) / t + 0.5 * np.log(c)
+        grad = grad_F / (t * F[:, None])
+        hess = hess_F / (t * F[:, None, None]) - t * grad[:, :, None] * grad[:, None, :]
+        second = 0.5 * np.log(np.maximum(u[:, -2], 1e-300)) if u.shape[1] > 1 else np.full(x.shape[0], -np.inf)
+        return f, grad, hess, 0.5 * np.log(c), second
+
+
+def _newton_direction(grad, hess):
+    """−H⁻¹g with H made positive definite (eigenvalues floored at 1e-10 of the largest),
+    scaled so that no parameter moves by more than ``_MAX_STEP``; the steepest-descent
+    direction where H vanishes (a linear objective: μ = 0 with the infimum not attained)."""
+    w, Q = np.linalg.eigh(0.5 * (hess + np.swapaxes(hess, 1, 2)))
+    floor = 1e-10 * np.max(np.abs(w), axis=1)
+    w = np.maximum(w, floor[:, None])
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        step = -np.einsum("kij,kj->ki", Q, np.einsum("kji,kj->ki", Q, grad) / w)
+    flat = ~np.all(np.isfinite(step), axis=1)
+    step[flat] = -grad[flat]
+    big = np.max(np.abs(step), axis=1)
+    return step * np.minimum(1.0, _MAX_STEP / np.maximum(big, 1e-300))[:, None]
+
+
+def newton_dscaled_norm(scaling: DScaling, M, x0, *, sharpness, max_newton: int = 8, rtol: float = 1e-12,
+                        finished=None):
+    """Minimize σ̄(D_L M D_R⁻¹) over scalar scalings by damped Newton steps on the smoothed
+    objective, batched, for each sharpness in turn; return (best log σ̄, its x, finished).
+
+    A stage stops for a row when the Newton decrement ``gᵀH⁻¹g`` falls below ``rtol``
+    or the line search fails.  A row is finished (leaves the active set) when its stage
+    converged at a point where σ̄ is simple with ``(σ₂/σ̄)^t < 1e-16``: the surrogate and its
+    derivatives then equal those of log σ̄ near x, so x minimizes the convex log σ̄ itself; and where
+    ``finished(idx, x, t_next)`` (optional, called after each stage) says so.  The reported
+    value is the smallest true log σ̄ evaluated: a valid bound whatever the iteration does.
+    """
+    gram = _ScaledGram(scaling)
+    x = x0 - x0[:, -1:]
+    if gram.S.shape[0] == 0:          # one block: nothing to scale
+        A = scaling.scaled(M, x)
+        top = np.linalg.eigvalsh(A @ np.conj(np.swapaxes(A, 1, 2)))[:, -1]
+        return 0.5 * np.log(np.maximum(top, 1e-300)), x, np.ones(x.shape[0], dtype=bool)
+    nw = x.shape[0]
+    best = np.full(nw, np.inf)
+    best_x = x.copy()
+    done = np.zeros(nw, dtype=bool)
+
+    def track(idx, xs, true):
+        better = true < best[idx]
+        best[idx[better]] = true[better]
+        best_x[idx[better]] = xs[better]
+
+    for stage, t in enumerate(sharpness):
+        active = np.flatnonzero(~done)
+        if active.size == 0:
+            break
+        f, g, H, true, second = gram.evaluate(M[active], x[active], t)
+        track(active, x[active], true)
+        smooth = np.zeros(nw, dtype=bool)
+        for _ in range(max_newton):
+            if active.size == 0:
+                break
+            step = _newton_direction(g, H)
+            slope = np.einsum("ki,ki->k", step, g)
+            moving = slope < -rtol
+            smooth[active[~moving]] = t * second[~moving] < np.log(1e-16)
+            active, f, g, H, step, slope, second = (active[moving], f[moving], g[moving], H[moving], step[moving],
+                                                    slope[moving], second[moving])
+            alpha = np.ones(active.size)
+            accepted = np.zeros(active.size, dtype=bool)
+            fn, gn, Hn, sn = f.copy(), g.copy(), H.copy(), second.copy()
+            todo = np.arange(active.size)
+            for _ls in range(_MAX_BACKTRACKS):
+                if todo.size == 0:
+                    break
+                rows = active[todo]
+                trial = x[rows].copy()
+                trial[:, :-1] = np.clip(trial[:, :-1] + alpha[todo, None] * step[todo], -PARAMETER_LIMIT,
+                                        PARAMETER_LIMIT)
+                ft, gt, Ht, tt, st = gram.evaluate(M[rows], trial, t)
+                track(rows, trial, tt)
+                ok = ft <= f[todo] + _ARMIJO * alpha[todo] * slope[todo]
+                sel = todo[ok]
+                x[active[sel]] = trial[ok]
+                fn[sel], gn[sel], Hn[sel], sn[sel] = ft[ok], gt[ok], Ht[ok], st[ok]
+                accepted[sel] = True
+                todo = todo[~ok]
+                alpha[todo] *= _BACKTRACK
+            keep = accepted
+            active, f, g, H, second = active[keep], fn[keep], gn[keep], Hn[keep], sn[keep]
+        x = best_x.copy()
+        done |= smooth
+        if finished is not None and stage + 1 < len(sharpness):
+            idx = np.flatnonzero(~done)
+            done[idx] = finished(idx, x[idx], sharpness[stage + 1])
+    return best, best_x, done
