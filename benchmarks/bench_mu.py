@@ -12,8 +12,9 @@ Cases (same matrices for both tools, one process):
 A table at the end gives, per case, both times, the speed-up ab13md/mussv and the peak μ
 each tool reaches.
 
-For each case: the best wall time over ``--repeats`` for both tools (ab13md cold and
-warm-started with its own ``x`` from the previous frequency), the time ratio, the peak
+For each case: the best CPU time (``time.process_time``, BLAS on one thread) over
+``--repeats`` for both tools (ab13md cold and warm-started with its own ``x`` from the
+previous frequency), the time ratio, the peak
 upper bound each reports, how our upper bound compares with ab13md's frequency by
 frequency (it is a valid bound either way; lower is better), and our lower bound
 (ab13md has none) with the worst relative gap upper − lower.
@@ -21,7 +22,9 @@ frequency (it is a valid bound either way; lower is better), and our lower bound
 The D-K benchmark (dksyn against dkpy and the former dksyn) is ``benchmarks/bench_dk.py``.
 
 BLAS runs single-threaded (OPENBLAS_NUM_THREADS=1 unless set): on the shared 2-core
-machine threaded BLAS on these small matrices only adds contention.
+machine threaded BLAS on these small matrices only adds contention.  CPU time, not wall
+time, so that other processes on a loaded machine inflate neither side; the ratios of one
+run are what to compare (issue 11 targets: complex ≥ 15×, mixed ≥ 2× ab13md).
 
 Run: python benchmarks/bench_mu.py [--points 1000] [--repeats 3]
 """
@@ -34,6 +37,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import time  # noqa: E402
 
 import control  # noqa: E402
 import numpy as np  # noqa: E402
@@ -79,15 +83,16 @@ def run_ab13md(M, nblock, itype, warm):
 def bench_mussv(name, M, blocks, nblock, itype, repeats):
     """Time and compare mussv (batched) with ab13md (per frequency) on the batch M."""
     nblock, itype = np.asarray(nblock), np.asarray(itype)
-    t_ours, ours = best_time(lambda: mussv(M, blocks), repeats)
-    t_cold, cold = best_time(lambda: run_ab13md(M, nblock, itype, warm=False), repeats)
-    t_warm, warm = best_time(lambda: run_ab13md(M, nblock, itype, warm=True), repeats)
+    cpu = time.process_time
+    t_ours, ours = best_time(lambda: mussv(M, blocks), repeats, clock=cpu)
+    t_cold, cold = best_time(lambda: run_ab13md(M, nblock, itype, warm=False), repeats, clock=cpu)
+    t_warm, warm = best_time(lambda: run_ab13md(M, nblock, itype, warm=True), repeats, clock=cpu)
     upper, lower = np.atleast_1d(ours.upper), np.atleast_1d(ours.lower)
     ref = np.minimum(cold, warm)
     rel = (upper - ref) / ref
     gap = (upper - lower) / upper
     print(f"\n{name}: {M.shape[0]} frequencies, blocks {blocks}")
-    print(f"  time   mussv {t_ours:8.3f} s | ab13md cold {t_cold:8.3f} s, warm {t_warm:8.3f} s | "
+    print(f"  CPU    mussv {t_ours:8.3f} s | ab13md cold {t_cold:8.3f} s, warm {t_warm:8.3f} s | "
           f"ratio mussv/ab13md(best) = {t_ours / min(t_cold, t_warm):.2f}")
     print(f"  peak upper   mussv {upper.max():.10g} | ab13md {ref.max():.10g}   (mussv lower peak {lower.max():.10g})")
     print(f"  upper vs ab13md per frequency: max {rel.max():+.2e}, min {rel.min():+.2e}; "
@@ -106,7 +111,7 @@ def print_mussv_table(rows):
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
         print(f"| {r['name']} | {r['time_mussv'] * 1e3:.1f} ms | {r['time_ab13md'] * 1e3:.1f} ms | "
-              f"{r['time_ab13md'] / r['time_mussv']:.2f}x | {r['peak_lower']:.10g}, {r['peak_upper']:.10g} | "
+              f"{r['time_ab13md'] / r['time_mussv']:.1f}x | {r['peak_lower']:.10g}, {r['peak_upper']:.10g} | "
               f"{r['peak_upper_ab13md']:.10g} | {r['worst_upper_vs_ab13md']:+.1e} | {r['worst_gap']:.1e} |")
 
 

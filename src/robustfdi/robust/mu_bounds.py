@@ -19,12 +19,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from robustfdi.errors import VerificationError
-from robustfdi.robust.mu_lower import (accurate_rayleigh, complex_power_iteration, eigen_score,
+from robustfdi.robust.mu_lower import (accurate_rayleigh, complex_power_iteration, eigen_score, leading_singular,
                                        singular_subspace_candidates, structured_unitary)
 from robustfdi.robust.mu_lower_mixed import mixed_lower_bound
 from robustfdi.robust.mu_structure import BlockStructure
 from robustfdi.robust.mu_scaling import DScaling, GScaling, osborne_start, perron_start
-from robustfdi.robust.mu_upper import minimize_dscaled_norm, power_iteration_start
+from robustfdi.robust.mu_upper import left_solve, minimize_dscaled_norm, power_iteration_start
 from robustfdi.robust.mu_upper_mixed import dg_matrix, minimize_dg_bound, ynd_certificate
 
 __all__ = ["MuBounds", "mussv"]
@@ -122,7 +122,7 @@ def _complex_upper(st: BlockStructure, M: np.ndarray, rtol: float, gap_rtol: flo
             idx = idx[~certified[idx]]
             if idx.size == 0:
                 continue
-            val = _sigma_max(scaling.scaled(M[idx], cand[idx]))
+            val = leading_singular(scaling.scaled(M[idx], cand[idx]), count=0)[0][:, 0]
             redo = idx[val < upper[idx] * (1.0 - 1e-6)]
             if redo.size:
                 u2, x2, _ = minimize_dscaled_norm(st, M[redo], cand[redo], rtol=rtol, gap_rtol=gap_rtol)
@@ -137,16 +137,16 @@ def _subspace_lower(st, M, Dl, Dr):
     (b, w) the vectors in M's own coordinates (b an eigenvector estimate of MQ, and a
     power-iteration start), and σ̄(A), the upper bound at these scalings (the same SVD)."""
     A = Dl @ M @ np.linalg.inv(Dr)
-    U, s, Vh = np.linalg.svd(A, full_matrices=False)
+    s, U, V = leading_singular(A)
     nw = M.shape[0]
     best, Q_best = np.full(nw, -1.0), np.zeros((nw, st.n_out, st.n_in), dtype=complex)
     lam_best = np.zeros(nw, dtype=complex)
     b_best, w_best = np.zeros((nw, st.n_in), dtype=complex), np.zeros((nw, st.n_out), dtype=complex)
-    for u, v in singular_subspace_candidates(st, U, np.conj(np.swapaxes(Vh, 1, 2))):
+    for u, v in singular_subspace_candidates(st, U, V):
         Q = structured_unitary(st, u, v)
-        b = np.linalg.solve(Dl, u[..., None])[..., 0]
+        b = left_solve(Dl, u)
         b /= np.linalg.norm(b, axis=1)[:, None]
-        val, lam = eigen_score(M, Q, b)
+        val, lam, b = eigen_score(M, Q, b, return_vectors=True)
         k = val > best
         best[k], Q_best[k], lam_best[k], b_best[k] = val[k], Q[k], lam[k], b[k]
         w_best[k] = np.einsum("kij,kj->ki", Dr[k], v[k])

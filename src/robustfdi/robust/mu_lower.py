@@ -22,7 +22,7 @@ import numpy as np
 from robustfdi.robust.mu_structure import BlockStructure
 
 __all__ = ["structured_unitary", "complex_power_iteration", "spectral_lower_bound", "singular_subspace_candidates",
-           "block_norms", "rayleigh_eigenpair", "accurate_rayleigh", "eigen_score"]
+           "block_norms", "rayleigh_eigenpair", "accurate_rayleigh", "eigen_score", "leading_singular"]
 
 _TINY = 1e-300
 # Norms below this (squares below 1e-280, near the subnormal range) are recomputed scaled.
@@ -163,6 +163,25 @@ def singular_subspace_candidates(structure: BlockStructure, U: np.ndarray, V: np
     return pairs
 
 
+def leading_singular(A: np.ndarray, count: int = 2):
+    """(σ, U, V): all singular values (descending, (nw, min(n, m))) of the batch A and the
+    ``count`` leading singular vector pairs (U (nw, n, count), V (nw, m, count)), from the
+    Hermitian eigendecomposition of the smaller Gram matrix (A Aᴴ = U Σ² Uᴴ or Aᴴ A), half
+    the cost of an SVD; the other side follows as V = Aᴴ U Σ⁻¹ (or U = A V Σ⁻¹).  σ̄ = √λ_max
+    carries a relative rounding error of order ε, as the SVD's does; a pair with σ_k = 0 gets
+    a zero vector on the far side (any structured Q built from it is still valid)."""
+    AH = np.conj(np.swapaxes(A, 1, 2))
+    left = A.shape[1] <= A.shape[2]
+    lam, W = np.linalg.eigh(A @ AH if left else AH @ A)
+    lam, W = lam[:, ::-1], W[:, :, ::-1]
+    sigma = np.sqrt(np.maximum(lam, 0.0))
+    near = W[:, :, :count]
+    top = sigma[:, :count]
+    inv = np.divide(1.0, top, out=np.zeros_like(top), where=top > 1e-300)
+    far = (AH @ near if left else A @ near) * inv[:, None, :]
+    return (sigma, near, far) if left else (sigma, far, near)
+
+
 def _normalized(v: np.ndarray) -> np.ndarray:
     """Rows of v scaled to unit norm (zero rows stay zero: only used inside iterations)."""
     return v / np.maximum(np.sqrt(np.sum(v.real ** 2 + v.imag ** 2, axis=1)), _TINY)[:, None]
@@ -223,14 +242,47 @@ def accurate_rayleigh(M: np.ndarray, Q: np.ndarray, x: np.ndarray):
     return lam, (res <= EIGEN_RTOL * mag) & (mag >= EIGEN_FLOOR * scale)
 
 
-def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None):
+# Rayleigh-quotient-iteration steps tried on an eigenvector estimate that is not yet accurate,
+# before the dense eigensolver, and the relative shift that keeps (MQ − λI) invertible.
+_REFINE_STEPS = 2
+_REFINE_SHIFT = 1e-10
+
+
+def _refined_eigenvector(M, Q, x, lam):
+    """x after ``_REFINE_STEPS`` Rayleigh quotient iterations ``x ← (MQ − λ̃I)⁻¹x`` with
+    λ̃ = λ(1 + _REFINE_SHIFT) (cubic convergence to the eigenpair nearest λ; Parlett, *The
+    Symmetric Eigenvalue Problem*, sec. 4.6; used here for non-Hermitian MQ, where it
+    converges quadratically); None if a shifted matrix is exactly singular; rows whose solve
+    overflows keep their vector."""
+    MQ = M @ Q
+    eye = np.eye(MQ.shape[1])
+    for _ in range(_REFINE_STEPS):
+        shifted = MQ - (lam * (1.0 + _REFINE_SHIFT))[:, None, None] * eye
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                y = np.linalg.solve(shifted, x[:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            return None
+        big = np.max(np.abs(y), axis=1)
+        usable = np.isfinite(big) & (big > 0)          # scaled first: |y| reaches 1e300 near λ
+        y = np.where(usable[:, None], y, x) / np.where(usable, big, 1.0)[:, None]
+        x = np.where(usable[:, None], _normalized(y), x)
+        lam = np.sum(np.conj(x) * _matvec(MQ, x), axis=1)
+    return x
+
+
+def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None, return_vectors=False):
     """(ρ-value, λ) per row, as :func:`spectral_lower_bound`: |λ| of an eigenvalue of MQ, the
-    Rayleigh quotient of x where that is accurate (:func:`accurate_rayleigh`), else the
-    largest |λ| from a dense eigensolver (only on those rows).  With ``screen_rtol``, rows
-    whose Rayleigh residual exceeds ``screen_rtol·|λ|`` (x far from an eigenvector: the
-    vectors that built Q are not aligned) skip the eigensolver and get value 0, λ = 0."""
+    Rayleigh quotient of x where that is accurate (:func:`accurate_rayleigh`); where it is not,
+    of x refined by Rayleigh quotient iteration (:func:`_refined_eigenvector`) if that makes it
+    accurate without lowering |λ| (by more than 1e-9), else the largest |λ| from a dense
+    eigensolver (only on those rows).  With ``screen_rtol``, rows whose Rayleigh residual
+    exceeds ``screen_rtol·|λ|`` (x far from an eigenvector: the vectors that built Q are not
+    aligned) skip all that and get value 0, λ = 0.  ``return_vectors``: also return the
+    eigenvector estimates (refined where they were refined)."""
     lam, ok = accurate_rayleigh(M, Q, x)
     val = np.abs(lam)
+    x = x.copy()
     rest = ~ok
     if screen_rtol is not None:
         _, res = rayleigh_eigenpair(M, Q, x)
@@ -238,9 +290,18 @@ def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None
         val[far], lam[far] = 0.0, 0.0
         rest &= ~far
     rest = np.flatnonzero(rest)
+    tried = rest[val[rest] > 0]
+    if tried.size:
+        refined = _refined_eigenvector(M[tried], Q[tried], x[tried], lam[tried])
+        if refined is not None:
+            lam_r, good = accurate_rayleigh(M[tried], Q[tried], refined)
+            good &= np.abs(lam_r) >= val[tried] * (1.0 - 1e-9)
+            k = tried[good]
+            lam[k], val[k], x[k] = lam_r[good], np.abs(lam_r[good]), refined[good]
+            rest = np.setdiff1d(rest, k)
     if rest.size:
         val[rest], lam[rest] = spectral_lower_bound(M[rest], Q[rest])
-    return val, lam
+    return (val, lam, x) if return_vectors else (val, lam)
 
 
 def complex_power_iteration(structure: BlockStructure, M: np.ndarray, b0: np.ndarray, w0: np.ndarray,

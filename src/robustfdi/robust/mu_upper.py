@@ -32,13 +32,13 @@ from __future__ import annotations
 import numpy as np
 
 from robustfdi.robust.mu_bfgs import PARAMETER_LIMIT, batched_bfgs
-from robustfdi.robust.mu_lower import (block_norms, complex_power_iteration, eigen_score,
+from robustfdi.robust.mu_lower import (block_norms, complex_power_iteration, eigen_score, leading_singular,
                                        singular_subspace_candidates, structured_unitary)
 from robustfdi.robust.mu_newton import newton_dscaled_norm
 from robustfdi.robust.mu_scaling import DScaling, perron_start
 from robustfdi.robust.mu_structure import BlockStructure
 
-__all__ = ["minimize_dscaled_norm", "certified_gap", "power_iteration_start", "SHARPNESS",
+__all__ = ["minimize_dscaled_norm", "certified_gap", "left_solve", "power_iteration_start", "SHARPNESS",
            "NEWTON_SHARPNESS"]
 
 # Gradient norm of log σ̄ (w.r.t. the log-scalings) below which a smooth point is optimal.
@@ -48,7 +48,7 @@ _STATIONARY = 1e-9
 SHARPNESS = (8.0, 64.0, 512.0, 4096.0, 32768.0, 262144.0, 2097152.0, 16777216.0)
 # The Newton continuation takes larger steps in t (each stage converges in a few steps) and
 # goes sharper: its last stage's minimizer is where the true σ̄ is smallest to ~1e-11.
-NEWTON_SHARPNESS = (64.0, 4096.0, 262144.0, 16777216.0, 1073741824.0)
+NEWTON_SHARPNESS = (512.0, 32768.0, 2097152.0, 134217728.0, 1073741824.0)
 
 
 def _evaluate_complex(scaling: DScaling, M, x, t):
@@ -94,16 +94,23 @@ def _evaluate_complex(scaling: DScaling, M, x, t):
 _GAP_SCREEN_RTOL = 1e-6
 
 
+def left_solve(D_left: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """D_L⁻¹u per row: an elementwise division where every D_L is diagonal."""
+    diagonal = np.diagonal(D_left, axis1=1, axis2=2)
+    if np.array_equal(D_left, diagonal[:, :, None] * np.eye(D_left.shape[1])):
+        return u / diagonal
+    return np.linalg.solve(D_left, u[:, :, None])[:, :, 0]
+
+
 def certified_gap(structure: BlockStructure, M: np.ndarray, A: np.ndarray, D_left: np.ndarray):
     """(σ̄(A), best ρ(MQ)) for the scaled A = D_L M D_R⁻¹: the upper bound at these scalings
     and the lower bound of the structured Q built from A's leading singular vectors
     (:func:`robustfdi.robust.mu_lower.singular_subspace_candidates`), an eigenvalue of MQ
     from the eigenvector estimate x = D_L⁻¹u (:func:`eigen_score`; 0 where x is far off)."""
-    U, s, Vh = np.linalg.svd(A, full_matrices=False)
-    V = np.conj(np.swapaxes(Vh, 1, 2))
+    s, U, V = leading_singular(A)
     lower = np.zeros(A.shape[0])
     for u, v in singular_subspace_candidates(structure, U, V):
-        x = np.linalg.solve(D_left, u[:, :, None])[:, :, 0]
+        x = left_solve(D_left, u)
         x /= np.linalg.norm(x, axis=1)[:, None]
         val, _ = eigen_score(M, structured_unitary(structure, u, v), x, screen_rtol=_GAP_SCREEN_RTOL)
         lower = np.maximum(lower, val)
