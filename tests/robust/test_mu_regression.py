@@ -23,13 +23,13 @@ from robustfdi.robust.mu import mussv
 RELEASE = json.loads((Path(__file__).parent / "data" / "mu_release_bounds.json").read_text())
 
 # (case, upper may exceed the release by, lower may fall short of it by): relative to the
-# release's upper bound.  Complex: the Newton optimum is at least as good to 1e-12 (the
-# rounding of σ̄ at double singular values), the lower bound from its singular vectors within
-# 2e-10 (the release's own gap on this loop was 1.5e-10).  Mixed: the D-G search is unchanged
-# but starts from the new complex optimum; the release's D-G optimum itself was only within
-# 2.6e-8 of its lower bound, and the new one ends within the same band.
+# release's upper bound.  Complex: the Newton optimum is at least as good to 1e-12 (measured:
+# ≤ 4e-13 above, the rounding of σ̄ at double singular values), the lower bound from its
+# singular vectors within 2e-10 (measured ≤ 1e-11; the release's own gap on this loop was
+# 1.5e-10).  Mixed: the Newton D-G optimum is below the release's BFGS one at every
+# frequency (by up to 6.7e-9), the lower bound within 5e-13 of it.
 TOLERANCES = {"distillation_complex": (1e-12, 2e-10), "random_3x3": (1e-12, 2e-10),
-              "distillation_mixed": (2e-8, 2e-8)}
+              "distillation_mixed": (1e-10, 2e-10)}
 
 
 def _random_batch():
@@ -46,8 +46,8 @@ def test_bounds_no_worse_than_the_previous_release(case, distillation_response):
     upper_tol, lower_tol = TOLERANCES[case]
     assert np.all(b.upper <= upper_ref * (1 + upper_tol))
     assert np.all(b.lower >= lower_ref - lower_tol * upper_ref)
-    if case != "distillation_mixed":
-        # ≤ 3 full blocks: the D-scaled bound is μ, and the lower bound meets it
-        assert np.all(b.lower >= b.upper * (1 - 1e-9))
+    # complex, ≤ 3 full blocks: the D-scaled bound is μ and the lower bound meets it; mixed:
+    # here too (the release's gap was up to 2.6e-8 on this loop)
+    assert np.all(b.lower >= b.upper * (1 - 1e-9))
     assert not np.any(b.lower_fallback)
     _check_batch_certificates(M, b, reference["blocks"])

@@ -100,7 +100,7 @@ def _pattern_search(value, x0, step0, *, iterations, min_step_ratio, target, low
 
 def mixed_lower_bound(structure: BlockStructure, M: np.ndarray, upper: np.ndarray, Q0: np.ndarray,
                       lam0: np.ndarray, b0: np.ndarray, w0: np.ndarray, *, iterations: int = 12,
-                      search_iterations: int = 30, min_step_ratio: float = 1e-6, gap_rtol: float = 1e-7,
+                      search_iterations: int = 30, min_step_ratio: float = 1e-6, gap_rtol: float = 1e-9,
                       screening: int = 24, searches: int = 2, rng=None):
     """Lower bound for structures with real scalar blocks (gain-based search + local refinement).
 
@@ -119,7 +119,8 @@ def mixed_lower_bound(structure: BlockStructure, M: np.ndarray, upper: np.ndarra
     (up to 4 blocks: exact for two real scalars, where μ is attained on an edge);
     Δ = Q/λ with λ the largest real eigenvalue.
 
-    The searches stop once the bound is within ``gap_rtol`` of ``upper``.
+    The searches stop once the bound is within ``gap_rtol`` of ``upper``; each screening
+    start is evaluated only where no earlier one reached that.
     Returns ``(bound, Delta)`` with ``σ̄(Delta) = 1/bound`` (``Delta = 0`` where bound = 0).
     """
     split = _RealSplit(structure)
@@ -149,12 +150,18 @@ def mixed_lower_bound(structure: BlockStructure, M: np.ndarray, upper: np.ndarra
     if nreal <= 4:
         starts += [signs[None, :] * scale[:, None] for signs in _sign_patterns(nreal, 4)]
     starts += [rng.uniform(-1.2, 1.2, (nw, nreal)) * scale[:, None] for _ in range(screening)]
-    values = np.stack([value(np.arange(nw), x) for x in starts], axis=1)      # (nw, n_starts)
+    target = scale * (1.0 + gap_rtol)
+    # screened in turn, each start only where none before reached the target
+    values = np.full((nw, len(starts)), np.inf)
+    for j, x in enumerate(starts):
+        rows = np.flatnonzero(np.min(values, axis=1) > target)
+        if rows.size == 0:
+            break
+        values[rows, j] = value(rows, x[rows])
     order = np.argsort(values, axis=1)
     starts = np.stack(starts, axis=1)
-    target = scale * (1.0 + gap_rtol)
     delta = starts[np.arange(nw), order[:, 0]]
-    delta_f = np.full(nw, np.inf)
+    delta_f = values[np.arange(nw), order[:, 0]]
     for rank in range(min(searches, starts.shape[1])):
         rows = np.flatnonzero(delta_f > target)       # later searches only where still needed
         if rows.size == 0:

@@ -27,7 +27,7 @@ import numpy as np
 from robustfdi.robust.mu_bfgs import PARAMETER_LIMIT
 from robustfdi.robust.mu_scaling import DScaling
 
-__all__ = ["newton_dscaled_norm"]
+__all__ = ["newton_dscaled_norm", "batched_newton"]
 
 # Armijo constant and backtracking factor of the damped Newton step; steps tried per iteration.
 _ARMIJO = 1e-4
@@ -128,75 +128,91 @@ def _newton_direction(grad, hess):
     return step * np.minimum(1.0, _MAX_STEP / np.maximum(big, 1e-300))[:, None]
 
 
-def newton_dscaled_norm(scaling: DScaling, M, x0, *, sharpness, max_newton: int = 8, rtol: float = 1e-12,
-                        finished=None):
-    """Minimize σ̄(D_L M D_R⁻¹) over scalar scalings by damped Newton steps on the smoothed
-    objective, batched, for each sharpness in turn; return (best log σ̄, its x, finished).
+def batched_newton(evaluate, z0, *, sharpness, max_newton: int = 8, rtol: float = 1e-12, stop_below=None,
+                   lower=-PARAMETER_LIMIT, upper=PARAMETER_LIMIT):
+    """Damped Newton minimization of ``evaluate(rows, z, t) -> (f, ∇f, ∇²f, true, separation)``,
+    one independent problem per row, for each sharpness ``t`` in turn (continuation), all rows
+    advanced by array operations; return (smallest true value met, its z, finished).
 
-    A stage stops for a row when the Newton decrement ``gᵀH⁻¹g`` falls below ``rtol``
-    or the line search fails.  A row is finished (leaves the active set) when its stage
-    converged at a point where σ̄ is simple with ``(σ₂/σ̄)^t < 1e-16``: the surrogate and its
-    derivatives then equal those of log σ̄ near x, so x minimizes the convex log σ̄ itself; and where
-    ``finished(idx, x, t_next)`` (optional, called after each stage) says so.  The reported
-    value is the smallest true log σ̄ evaluated: a valid bound whatever the iteration does.
+    Steps are :func:`_newton_direction` with Armijo backtracking, z clipped to
+    [``lower``, ``upper``].  A stage stops for a row when the Newton decrement ``gᵀH⁻¹g``
+    falls below ``rtol`` or the line search fails.  A row is finished (leaves the active set)
+    when its stage converged where ``t·separation < log 1e-16`` (the surrogate's weight on the
+    second eigenvalue is below 1e-16: it equals the true objective near z, so z minimizes the
+    convex true objective), or when its true value drops below ``stop_below`` (per row).
     """
+    z = z0.copy()
+    nw = z.shape[0]
+    best = np.full(nw, np.inf)
+    best_z = z.copy()
+    done = np.zeros(nw, dtype=bool)
+
+    def track(idx, zs, true):
+        better = true < best[idx]
+        best[idx[better]] = true[better]
+        best_z[idx[better]] = zs[better]
+
+    for t in sharpness:
+        active = np.flatnonzero(~done)
+        if active.size == 0:
+            break
+        f, g, H, true, separation = evaluate(active, z[active], t)
+        track(active, z[active], true)
+        smooth = np.zeros(nw, dtype=bool)
+        for _ in range(max_newton):
+            if stop_below is not None:
+                going = best[active] >= stop_below[active]
+                active, f, g, H, separation = active[going], f[going], g[going], H[going], separation[going]
+            if active.size == 0:
+                break
+            step = _newton_direction(g, H)
+            slope = np.einsum("ki,ki->k", step, g)
+            moving = slope < -rtol
+            smooth[active[~moving]] = t * separation[~moving] < np.log(1e-16)
+            active, f, g, H, step, slope, separation = (active[moving], f[moving], g[moving], H[moving],
+                                                        step[moving], slope[moving], separation[moving])
+            alpha = np.ones(active.size)
+            accepted = np.zeros(active.size, dtype=bool)
+            fn, gn, Hn, sn = f.copy(), g.copy(), H.copy(), separation.copy()
+            todo = np.arange(active.size)
+            for _ls in range(_MAX_BACKTRACKS):
+                if todo.size == 0:
+                    break
+                rows = active[todo]
+                trial = np.clip(z[rows] + alpha[todo, None] * step[todo], lower, upper)
+                ft, gt, Ht, tt, st = evaluate(rows, trial, t)
+                track(rows, trial, tt)
+                ok = ft <= f[todo] + _ARMIJO * alpha[todo] * slope[todo]
+                sel = todo[ok]
+                z[active[sel]] = trial[ok]
+                fn[sel], gn[sel], Hn[sel], sn[sel] = ft[ok], gt[ok], Ht[ok], st[ok]
+                accepted[sel] = True
+                todo = todo[~ok]
+                alpha[todo] *= _BACKTRACK
+            active, f, g, H, separation = (active[accepted], fn[accepted], gn[accepted], Hn[accepted],
+                                           sn[accepted])
+        z = best_z.copy()
+        done |= smooth
+        if stop_below is not None:
+            done |= best < stop_below
+    return best, best_z, done
+
+
+def newton_dscaled_norm(scaling: DScaling, M, x0, *, sharpness, max_newton: int = 8, rtol: float = 1e-12):
+    """Minimize σ̄(D_L M D_R⁻¹) over scalar scalings by :func:`batched_newton` on the smoothed
+    objective (the last block's scaling fixed at 1); return (best log σ̄, its x, finished).
+    The reported value is the smallest true log σ̄ evaluated: a valid bound whatever the
+    iteration does."""
     gram = _ScaledGram(scaling)
     x = x0 - x0[:, -1:]
     if gram.S.shape[0] == 0:          # one block: nothing to scale
         A = scaling.scaled(M, x)
         top = np.linalg.eigvalsh(A @ np.conj(np.swapaxes(A, 1, 2)))[:, -1]
         return 0.5 * np.log(np.maximum(top, 1e-300)), x, np.ones(x.shape[0], dtype=bool)
-    nw = x.shape[0]
-    best = np.full(nw, np.inf)
-    best_x = x.copy()
-    done = np.zeros(nw, dtype=bool)
+    pad = np.zeros((1, 1))
 
-    def track(idx, xs, true):
-        better = true < best[idx]
-        best[idx[better]] = true[better]
-        best_x[idx[better]] = xs[better]
+    def evaluate(rows, z, t):
+        return gram.evaluate(M[rows], np.concatenate([z, np.broadcast_to(pad, (z.shape[0], 1))], axis=1), t)
 
-    for stage, t in enumerate(sharpness):
-        active = np.flatnonzero(~done)
-        if active.size == 0:
-            break
-        f, g, H, true, second = gram.evaluate(M[active], x[active], t)
-        track(active, x[active], true)
-        smooth = np.zeros(nw, dtype=bool)
-        for _ in range(max_newton):
-            if active.size == 0:
-                break
-            step = _newton_direction(g, H)
-            slope = np.einsum("ki,ki->k", step, g)
-            moving = slope < -rtol
-            smooth[active[~moving]] = t * second[~moving] < np.log(1e-16)
-            active, f, g, H, step, slope, second = (active[moving], f[moving], g[moving], H[moving], step[moving],
-                                                    slope[moving], second[moving])
-            alpha = np.ones(active.size)
-            accepted = np.zeros(active.size, dtype=bool)
-            fn, gn, Hn, sn = f.copy(), g.copy(), H.copy(), second.copy()
-            todo = np.arange(active.size)
-            for _ls in range(_MAX_BACKTRACKS):
-                if todo.size == 0:
-                    break
-                rows = active[todo]
-                trial = x[rows].copy()
-                trial[:, :-1] = np.clip(trial[:, :-1] + alpha[todo, None] * step[todo], -PARAMETER_LIMIT,
-                                        PARAMETER_LIMIT)
-                ft, gt, Ht, tt, st = gram.evaluate(M[rows], trial, t)
-                track(rows, trial, tt)
-                ok = ft <= f[todo] + _ARMIJO * alpha[todo] * slope[todo]
-                sel = todo[ok]
-                x[active[sel]] = trial[ok]
-                fn[sel], gn[sel], Hn[sel], sn[sel] = ft[ok], gt[ok], Ht[ok], st[ok]
-                accepted[sel] = True
-                todo = todo[~ok]
-                alpha[todo] *= _BACKTRACK
-            keep = accepted
-            active, f, g, H, second = active[keep], fn[keep], gn[keep], Hn[keep], sn[keep]
-        x = best_x.copy()
-        done |= smooth
-        if finished is not None and stage + 1 < len(sharpness):
-            idx = np.flatnonzero(~done)
-            done[idx] = finished(idx, x[idx], sharpness[stage + 1])
-    return best, best_x, done
+    best, z, done = batched_newton(evaluate, x[:, :-1], sharpness=sharpness, max_newton=max_newton, rtol=rtol)
+    return best, np.concatenate([z, np.zeros((z.shape[0], 1))], axis=1), done

@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from robustfdi.robust.mu_bfgs import batched_bfgs
+from robustfdi.robust.mu_bfgs import PARAMETER_LIMIT, batched_bfgs
 from robustfdi.robust.mu_scaling import DScaling, GScaling
 from robustfdi.robust.mu_structure import REAL_SCALAR, BlockStructure
-from robustfdi.robust.mu_upper import SHARPNESS
+from robustfdi.robust.mu_newton import batched_newton
+from robustfdi.robust.mu_upper import NEWTON_SHARPNESS, SHARPNESS
 
 __all__ = ["minimize_dg_bound", "ynd_certificate", "dg_matrix"]
 
@@ -59,8 +60,132 @@ def _evaluate_mixed(dsc: DScaling, gsc: GScaling, M, x, t, scale):
     return f, np.concatenate([grad_d, grad_g], axis=1), lam1
 
 
+class _DGNewton:
+    """Exact derivatives of the smoothed ``λ_max(H)`` for scalar D scalings and 1×1 real blocks.
+
+    ``F = Σ_k exp(r(λ_k − λ_max))``, ``r = t/scale``, ``f = λ_max + log(F)/r``; with
+    ``N_rc = M_rc e^{x_b(r) − x_b(c)}`` (``∂N/∂x_i = S_i ∘ N``) and one real multiplier
+    ``g_k`` at ``G̃[col_k, row_k]``, the derivatives of H are
+    ``H_i = (S_i∘N)ᴴN + Nᴴ(S_i∘N) + j(G̃(S_i∘N) − h.c.)``, ``H_k = j(E_k N − h.c.)``,
+    ``H_ij`` likewise with ``S_iS_j∘N`` and the cross term, ``H_ik = j(E_k(S_i∘N) − h.c.)``,
+    ``H_kl = 0``; the Hessian of F is the Daleckii–Krein formula of
+    :mod:`robustfdi.robust.mu_newton` with the divided differences of ``r e^{rλ}``.
+    """
+
+    def __init__(self, dsc: DScaling, gsc: GScaling):
+        st = dsc.structure
+        b = len(st)
+        rows = (st.in_block[None, :] == np.arange(b)[:, None]).astype(float)
+        cols = (st.out_block[None, :] == np.arange(b)[:, None]).astype(float)
+        self.S = (rows[:, :, None] - cols[:, None, :])[:-1]
+        self.dsc, self.gsc = dsc, gsc
+
+    def evaluate(self, M, x, g, t, scale):
+        """(f, ∇f, ∇²f, λ_max, (λ₂ − λ_max)/scale) w.r.t. (x[:, :-1], g), x (nw, b), g (nw, q)."""
+        N = self.dsc.scaled(M, x)
+        G = self.gsc.matrix(g)
+        GN = G @ N
+        H = np.conj(np.swapaxes(N, 1, 2)) @ N + 1j * (GN - np.conj(np.swapaxes(GN, 1, 2)))
+        lam, V = np.linalg.eigh(0.5 * (H + np.conj(np.swapaxes(H, 1, 2))))
+        c = lam[:, -1]
+        r = (t / scale)[:, None]
+        e = np.exp(r * (lam - c[:, None]))
+        F = np.sum(e, axis=1)
+        psi = r * e
+        gap = np.abs(lam[:, :, None] - lam[:, None, :])
+        emax = np.maximum(e[:, :, None], e[:, None, :])
+        rr = r[:, :, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            psi1 = np.where(rr * gap < 1e-8, rr * rr * emax, rr * emax * -np.expm1(-rr * gap) / gap)
+        VH = np.conj(np.swapaxes(V, 1, 2))
+        Z = N @ V
+        Gt = VH @ G
+        Zi = [(Si * N) @ V for Si in self.S]
+        first = []
+        for Zk in Zi:
+            P = np.conj(np.swapaxes(Zk, 1, 2)) @ Z
+            Q = Gt @ Zk
+            first.append(P + np.conj(np.swapaxes(P, 1, 2)) + 1j * (Q - np.conj(np.swapaxes(Q, 1, 2))))
+        g_rows, g_cols = self.gsc.scalar_rows, self.gsc.scalar_cols
+        Vc = [np.conj(V[:, col, :]) for col in g_cols]
+        for Vk, row in zip(Vc, g_rows):
+            X = Vk[:, :, None] * Z[:, row, None, :]
+            first.append(1j * (X - np.conj(np.swapaxes(X, 1, 2))))
+        p, n_all = len(Zi), len(first)
+        grad_F = np.stack([np.einsum("kaa,ka->k", Hk.real, psi) for Hk in first], axis=1)
+        hess_F = np.empty((x.shape[0], n_all, n_all))
+        for i in range(n_all):
+            for j in range(i, n_all):
+                if i < p and j < p:
+                    Zij = ((self.S[i] * self.S[j]) * N) @ V
+                    diag = (2.0 * np.real(np.sum(np.conj(Z) * Zij + np.conj(Zi[i]) * Zi[j], axis=1))
+                            - 2.0 * np.imag(np.einsum("kac,kca->ka", Gt, Zij)))
+                elif i < p:
+                    k = j - p
+                    diag = -2.0 * np.imag(Vc[k] * Zi[i][:, g_rows[k], :])
+                else:
+                    diag = np.zeros_like(psi)
+                second = np.einsum("ka,ka->k", diag, psi)
+                coupling = np.real(np.einsum("kab,kab,kba->k", psi1, first[i], first[j]))
+                hess_F[:, i, j] = hess_F[:, j, i] = second + coupling
+        rf = r[:, 0]
+        f = c + np.log(F) / rf
+        grad = grad_F / (rf * F)[:, None]
+        hess = hess_F / (rf * F)[:, None, None] - rf[:, None, None] * grad[:, :, None] * grad[:, None, :]
+        separation = (lam[:, -2] - c) / scale if lam.shape[1] > 1 else np.full(c.shape, -np.inf)
+        return f, grad, hess, c, separation
+
+
+def _newton_dg(structure, M, x0_d, y0, gunit, top0, sharpness):
+    """The D-G minimization of :func:`minimize_dg_bound` by :func:`batched_newton` (scalar
+    scalings, 1×1 real blocks), in units of the starting bound λ₀ and with G̃ = g_unit·sinh(y)
+    (chain rule: ∂g/∂y = g_unit cosh y, ∂²g/∂y² = g_unit sinh y).  Returns (best λ_max, x_d, y)."""
+    dsc, gsc = DScaling(structure), GScaling(structure)
+    dg = _DGNewton(dsc, gsc)
+    scale0 = np.maximum(top0, 1e-300)
+    nd = dsc.size
+    z = np.concatenate([x0_d[:, :-1] - x0_d[:, -1:], np.clip(y0, -_SINH_LIMIT, _SINH_LIMIT)], axis=1)
+    p = nd - 1
+    lower = np.concatenate([np.full(p, -PARAMETER_LIMIT), np.full(y0.shape[1], -_SINH_LIMIT)])
+    upper = -lower
+    best = np.full(z.shape[0], np.inf)
+    # λ_max(H₀) ≤ 1e-100 (M is normalized to max|M_ij| = 1, so H₀ ≈ 0: a nilpotent-like M):
+    # the start itself is the bound (the smoothing width 1/r would underflow)
+    finished = top0 <= 1e-100
+    best[finished] = top0[finished]
+    for t in sharpness:
+        rows = np.flatnonzero(~finished)
+        if rows.size == 0:
+            break
+        # the smoothing width follows the current bound, so the bias stays relative
+        scale = np.maximum(np.abs(np.minimum(best, scale0)), 1e-12 * scale0) / scale0
+
+        def evaluate(idx, zs, tt):
+            k = rows[idx]
+            y = zs[:, p:]
+            gp, cosh = gunit[k, None] * np.sinh(y), gunit[k, None] * np.cosh(y)
+            x = np.concatenate([zs[:, :p], np.zeros((zs.shape[0], 1))], axis=1)
+            f, grad, hess, true, separation = dg.evaluate(M[k], x, gp, tt, scale[k] * scale0[k])
+            unit = scale0[k]
+            grad_g = grad[:, p:].copy()
+            grad[:, p:] *= cosh
+            hess[:, p:, :] *= cosh[:, :, None]
+            hess[:, :, p:] *= cosh[:, None, :]
+            diag = np.arange(p, grad.shape[1])
+            hess[:, diag, diag] += grad_g * gp
+            return f / unit, grad / unit[:, None], hess / unit[:, None, None], true / unit, separation
+
+        val, z[rows], done = batched_newton(evaluate, z[rows], sharpness=(t,), stop_below=np.full(rows.size, -1e-12),
+                                            lower=lower, upper=upper)
+        best[rows] = np.minimum(best[rows], val * scale0[rows])
+        finished[rows] = done
+    x_d = np.concatenate([z[:, :p], np.zeros((z.shape[0], 1))], axis=1)
+    return best, x_d, z[:, p:]
+
+
 def minimize_dg_bound(structure: BlockStructure, M: np.ndarray, x0_d: np.ndarray, *, g0=None,
-                      rtol: float = 1e-9, max_iter_per_stage: int = 80, sharpness=SHARPNESS):
+                      rtol: float = 1e-9, max_iter_per_stage: int = 80, sharpness=SHARPNESS,
+                      newton_sharpness=NEWTON_SHARPNESS):
     """Mixed μ upper bound (Fan, Tits & Doyle 1991; Young, Newlin & Doyle 1995), batched.
 
     Minimizes ``λ_max(H)``, ``H = Nᴴ N + j(G̃ N − Nᴴ G̃ᴴ)``, ``N = P_L M P_R⁻¹``, over the
@@ -69,13 +194,16 @@ def minimize_dg_bound(structure: BlockStructure, M: np.ndarray, x0_d: np.ndarray
     ``β² = λ_max(H)``, which certifies ``μ ≤ β``.  Started from the complex bound's
     scalings ``x0_d`` and ``G̃ = 0``.  Returns ``(beta, x_d, g)``; ``beta = 0`` where
     ``H`` was made negative definite (no real/complex Δ can make ``I − MΔ`` singular).
+    Scalar scalings with 1×1 real blocks are optimized by damped Newton steps with the exact
+    Hessian (:class:`_DGNewton`, over ``newton_sharpness``), the others by BFGS.
     """
     dsc, gsc = DScaling(structure), GScaling(structure)
     nd = dsc.size
     g0 = np.zeros((x0_d.shape[0], gsc.size)) if g0 is None else g0
     x0 = np.concatenate([x0_d, g0], axis=1)
     _, _, H0 = dg_matrix(dsc, gsc, M, x0)
-    scale0 = np.maximum(np.linalg.eigvalsh(H0)[:, -1], 1e-300)
+    top0 = np.linalg.eigvalsh(H0)[:, -1]
+    scale0 = np.maximum(top0, 1e-300)
     # G̃ = β₀ sinh(y) elementwise: the optimum is often far out (G → ∞ removes a real block
     # that cannot help), which a linear parameter reaches only in many bounded steps
     gunit = np.sqrt(scale0)
@@ -94,6 +222,9 @@ def minimize_dg_bound(structure: BlockStructure, M: np.ndarray, x0_d: np.ndarray
 
     # a restart's multipliers may lie beyond the sinh cap (clipped): the start point is then
     # not x0, so the bound is only what the search evaluates, never λ_max at x0 itself
+    if dsc.scalar and gsc.scalar and len(structure) > 1:
+        best, x_d, y = _newton_dg(structure, M, x0_d, np.arcsinh(g0 / gunit[:, None]), gunit, top0, newton_sharpness)
+        return np.sqrt(np.maximum(best, 0.0)), x_d, gunit[:, None] * np.sinh(y)
     z = np.concatenate([x0_d, np.arcsinh(g0 / gunit[:, None])], axis=1)
     best = np.full(z.shape[0], np.inf)
     for t in sharpness:
