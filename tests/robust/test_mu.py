@@ -346,7 +346,7 @@ def test_mixed_bound_does_not_stall_on_a_repeated_real_block():
 
 
 def test_corrupted_certificates_are_rejected():
-    from robustfdi.robust.mu_bounds import _delta_defects
+    from robustfdi.robust.mu_lower_certificate import delta_defects as _delta_defects
     from robustfdi.robust.mu_structure import BlockStructure
 
     blocks = [[-1, 0], [1, 1], [1, 1]]

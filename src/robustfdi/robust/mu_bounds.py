@@ -19,12 +19,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from robustfdi.errors import VerificationError
-from robustfdi.robust.mu_lower import (accurate_rayleigh, complex_power_iteration, eigen_score, leading_singular,
+from robustfdi.robust.mu_lower import (complex_power_iteration, eigen_score, leading_singular,
                                        singular_subspace_candidates, structured_unitary)
+from robustfdi.robust.mu_lower_certificate import certified_lower
 from robustfdi.robust.mu_lower_mixed import mixed_lower_bound
 from robustfdi.robust.mu_structure import BlockStructure
 from robustfdi.robust.mu_scaling import DScaling, GScaling, osborne_start, perron_start
-from robustfdi.robust.mu_upper import left_solve, minimize_dscaled_norm, power_iteration_start
+from robustfdi.robust.mu_upper import left_solve, minimize_dscaled_norm
 from robustfdi.robust.mu_upper_mixed import dg_matrix, minimize_dg_bound, ynd_certificate
 
 __all__ = ["MuBounds", "mussv"]
@@ -95,18 +96,13 @@ class MuBounds:
         }
 
 
-def _sigma_max(A: np.ndarray) -> np.ndarray:
-    return np.linalg.svd(A, compute_uv=False)[:, 0]
-
-
 def _complex_upper(st: BlockStructure, M: np.ndarray, rtol: float, gap_rtol: float, warm_start: bool):
-    """Optimized scalings x (nw, P) for the complex D-scaled bound, with neighbour warm starts,
-    and the power iteration's lower-bound candidate (None unless it started the scalings).
+    """(DScaling, optimized scalings x (nw, P)) for the complex D-scaled bound, with neighbour
+    warm starts.
 
     Structures of full and 1×1 blocks start from the block Osborne balancing
     (:func:`osborne_start`, elementwise and cheap), the others from the Perron scalings."""
     scaling = DScaling(st)
-    candidate = None
     if scaling.scalar:
         x0 = osborne_start(st, M)
     else:
@@ -128,7 +124,7 @@ def _complex_upper(st: BlockStructure, M: np.ndarray, rtol: float, gap_rtol: flo
                 u2, x2, _ = minimize_dscaled_norm(st, M[redo], cand[redo], rtol=rtol, gap_rtol=gap_rtol)
                 better = u2 < upper[redo]
                 upper[redo[better]], x[redo[better]] = u2[better], x2[better]
-    return scaling, x, candidate
+    return scaling, x
 
 
 def _subspace_lower(st, M, Dl, Dr):
@@ -162,144 +158,6 @@ def _power_starts(st, b0, w0, starts, rng):
         b = rng.standard_normal((nw, st.n_in)) + 1j * rng.standard_normal((nw, st.n_in))
         w = rng.standard_normal((nw, st.n_out)) + 1j * rng.standard_normal((nw, st.n_out))
         yield b, w
-
-
-def _sigma_max_2x2(A: np.ndarray) -> np.ndarray:
-    """σ̄ of 2×2 matrices in closed form: σ̄² = (‖A‖_F² + sqrt(‖A‖_F⁴ − 4|det A|²))/2, the
-    larger root of σ⁴ − ‖A‖_F² σ² + |det A|² = 0 (the discriminant written as
-    (|a|²+|b|²−|c|²−|d|²)² + 4|a c̄ + b d̄|², a sum of squares, so it never cancels below 0)."""
-    big = np.max(np.abs(A), axis=(1, 2))
-    unit = np.where(big > 0, big, 1.0)
-    A = A / unit[:, None, None]               # squares of entries near 1e200 would overflow
-    a, b, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
-    sq = lambda z: z.real ** 2 + z.imag ** 2  # noqa: E731
-    frob = sq(a) + sq(b) + sq(c) + sq(d)
-    disc = (sq(a) + sq(b) - sq(c) - sq(d)) ** 2 + 4.0 * sq(a * np.conj(c) + b * np.conj(d))
-    return unit * np.sqrt(0.5 * (frob + np.sqrt(disc)))
-
-
-def structured_norm(st, Delta: np.ndarray) -> np.ndarray:
-    """σ̄ of the block-diagonal Δ (nw, ΣR, ΣC) as the largest σ̄ of its blocks: the Frobenius
-    norm of a block with one row or column, else its largest singular value (the part off
-    the blocks is measured by ``structure_defect``)."""
-    out = np.zeros(Delta.shape[0])
-    for blk in st.blocks:
-        sub = Delta[:, blk.cols, blk.rows]
-        if min(blk.n_out, blk.n_in) == 1:
-            norm = np.sqrt(np.sum(sub.real ** 2 + sub.imag ** 2, axis=(1, 2)))
-        elif blk.n_out == blk.n_in == 2:
-            norm = _sigma_max_2x2(sub)
-        else:
-            norm = _sigma_max(sub)
-        out = np.maximum(out, norm)
-    return out
-
-
-def _delta_defects(st, M, Delta, lower, vectors=None):
-    """Per row, the three certificate defects of Δ (relative; 0 where lower = 0):
-    deviation from the block structure · lower, σ_min(I − MΔ) / max(1, σ̄(MΔ)) and
-    |σ̄(Δ) · lower − 1|.  With ``vectors`` x (a null vector estimate of I − MΔ per row) the
-    second is bounded from above by ‖(I − MΔ)x‖ / max(‖x‖, ‖MΔx‖) (σ_min(I − MΔ) ≤
-    ‖(I − MΔ)x‖/‖x‖ and σ̄(MΔ) ≥ ‖MΔx‖/‖x‖), without a singular value decomposition."""
-    nw = M.shape[0]
-    out = np.zeros((3, nw))
-    pos = np.flatnonzero(lower > 0)
-    if pos.size == 0:
-        return out
-    out[0, pos] = st.structure_defect(Delta[pos]) * lower[pos]
-    if vectors is None:
-        MD = M[pos] @ Delta[pos]
-        smin = np.linalg.svd(np.eye(M.shape[1]) - MD, compute_uv=False)[:, -1]
-        out[1, pos] = smin / np.maximum(1.0, _sigma_max(MD))
-    else:
-        x = vectors[pos]
-        y = (M[pos] @ (Delta[pos] @ x[:, :, None]))[:, :, 0]
-        norm = lambda v: np.sqrt(np.sum(v.real ** 2 + v.imag ** 2, axis=1))  # noqa: E731
-        out[1, pos] = norm(x - y) / np.maximum(norm(x), norm(y))
-    out[2, pos] = np.abs(structured_norm(st, Delta[pos]) * lower[pos] - 1.0)
-    return out
-
-
-def _eigenpair(st, M, D0, vectors, real_rtol):
-    """(λ, x) per row: the eigenvalue of M D0 that rescales D0 onto the singularity, with its
-    eigenvector.  From the estimate ``vectors`` (Rayleigh quotient) where that is accurate,
-    else the eigenvalue of largest modulus (real ones only when the structure has real
-    blocks, |Im λ| ≤ real_rtol·|λ|, then λ := Re λ); λ = 0 where there is none."""
-    nw = M.shape[0]
-    lam, x = np.zeros(nw, dtype=complex), np.zeros((nw, M.shape[1]), dtype=complex)
-    dense = np.ones(nw, dtype=bool)
-    if vectors is not None:
-        v = vectors / np.maximum(np.linalg.norm(vectors, axis=1), 1e-300)[:, None]
-        lam_r, good = accurate_rayleigh(M, D0, v)
-        mag = np.abs(lam_r)
-        if st.has_real:
-            good &= np.abs(lam_r.imag) <= real_rtol * mag
-            lam_r = lam_r.real.astype(complex)
-        lam[good], x[good], dense = lam_r[good], v[good], ~good
-    rows = np.flatnonzero(dense)
-    if rows.size:
-        vals, vecs = np.linalg.eig(M[rows] @ D0[rows])
-        mag = np.abs(vals)
-        if st.has_real:
-            mag = np.where(np.abs(vals.imag) <= real_rtol * mag, mag, 0.0)
-        k = np.argmax(mag, axis=1)
-        pick = np.take_along_axis(vals, k[:, None], axis=1)[:, 0]
-        lam[rows] = np.where(np.take_along_axis(mag, k[:, None], axis=1)[:, 0] > 0,
-                             pick.real if st.has_real else pick, 0.0)
-        x[rows] = np.take_along_axis(vecs, k[:, None, None], axis=2)[:, :, 0]
-    return lam, x
-
-
-def _certify(st, M, candidate, vectors=None, *, verify_rtol, real_rtol):
-    """Self-certified lower bounds from candidate perturbation directions.
-
-    Each nonzero candidate (structured, e.g. Q/λ of the power iteration) is normalized to
-    Δ₀ with σ̄(Δ₀) = 1 *as measured*, and rescaled exactly onto the singularity: with λ an
-    eigenvalue of MΔ₀ (:func:`_eigenpair`; from the approximate eigenvectors ``vectors``
-    where given and accurate), Δ = Δ₀/λ makes I − MΔ singular and ``lower = 1/σ̄(Δ)``.
-    Then Δ is checked (:func:`_delta_defects` ≤ verify_rtol, the singularity on the
-    eigenvector).  Returns (lower, Delta, ok); rows that fail or have no candidate get
-    lower = 0, Delta = 0, ok = False.
-    """
-    nw = M.shape[0]
-    lower, Delta = np.zeros(nw), np.zeros_like(candidate)
-    x = np.zeros((nw, M.shape[1]), dtype=complex)
-    norm = structured_norm(st, candidate)
-    rows = np.flatnonzero((norm > 0) & np.isfinite(norm))
-    if rows.size:
-        D0 = candidate[rows] / norm[rows, None, None]
-        lam, xr = _eigenpair(st, M[rows], D0, None if vectors is None else vectors[rows], real_rtol)
-        found = lam != 0
-        rows, D0, lam = rows[found], D0[found], lam[found]
-        Delta[rows] = D0 / lam[:, None, None]
-        x[rows] = xr[found]
-        lower[rows] = 1.0 / structured_norm(st, Delta[rows])
-    ok = np.all(_delta_defects(st, M, Delta, lower, x) <= verify_rtol, axis=0) & (lower > 0)
-    lower[~ok], Delta[~ok] = 0.0, 0.0
-    return lower, Delta, ok
-
-
-def _structured_rotation(st) -> np.ndarray:
-    """The structured Q with the identity (or [I 0]) on every block: ρ(MQ) ≤ μ always."""
-    Q = np.zeros((st.n_out, st.n_in), dtype=complex)
-    for blk in st.blocks:
-        Q[blk.cols, blk.rows] = np.eye(blk.n_out, blk.n_in)
-    return Q
-
-
-def _certified_lower(st, M, candidate, vectors=None, *, verify_rtol, real_rtol):
-    """(lower, Delta, fallback): the candidates certified by :func:`_certify`; where one fails
-    its check the structured identity rotation is certified instead, else lower = 0.
-    ``fallback`` marks those rows (a failed candidate is never reported)."""
-    lower, Delta, ok = _certify(st, M, candidate, vectors, verify_rtol=verify_rtol, real_rtol=real_rtol)
-    failed = np.flatnonzero(~ok & np.any(candidate != 0, axis=(1, 2)))
-    if failed.size:
-        rotation = np.broadcast_to(_structured_rotation(st), (failed.size, st.n_out, st.n_in)).copy()
-        lower[failed], Delta[failed], _ = _certify(st, M[failed], rotation, verify_rtol=verify_rtol,
-                                                   real_rtol=real_rtol)
-    fallback = np.zeros(M.shape[0], dtype=bool)
-    fallback[failed] = True
-    return lower, Delta, fallback
 
 
 def mussv(M, blocks, *, upper_rtol: float = 1e-14, gap_rtol: float = 1e-11, lower_iterations: int = 400,
@@ -371,17 +229,13 @@ def _bounds(st, Mb, *, upper_rtol, gap_rtol, lower_iterations, lower_starts, ver
     # with real blocks the complex scalings only start the D-G search, which ended worse
     # from the certified early stop's point of the flat optimal set (distillation, mixed:
     # 2.3e-8 above ab13md instead of 1.5e-8): run the complex optimization to its end there
-    scaling, x, start = _complex_upper(cst, Mb, upper_rtol, None if st.has_real else gap_rtol, warm_start)
+    scaling, x = _complex_upper(cst, Mb, upper_rtol, None if st.has_real else gap_rtol, warm_start)
     D_blocks = scaling.hermitian_blocks(x)
     Dl, Dr = st.assemble(D_blocks, "left"), st.assemble(D_blocks, "right")
     G = (np.zeros((nw, st.n_in, st.n_in)), np.zeros((nw, st.n_in, st.n_out)),
          np.zeros((nw, st.n_out, st.n_out)))
 
     (lower, Q_best, lam_best, b_best, w_best), upper = _subspace_lower(cst, Mb, Dl, Dr)
-    if start is not None:
-        better = start[0] > lower
-        for target, source in zip((lower, Q_best, lam_best, b_best, w_best), start):
-            target[better] = source[better]
     for b0, w0 in _power_starts(cst, b_best.copy(), w_best.copy(), lower_starts, rng):
         # later starts only where the bound is not yet within reach of the upper bound
         # (with real blocks this is the complexified problem, a start for the mixed search)
@@ -402,7 +256,7 @@ def _bounds(st, Mb, *, upper_rtol, gap_rtol, lower_iterations, lower_starts, ver
                                          iterations=12, rng=rng)
     else:
         candidate = Q_best
-    lower, Delta, fallback = _certified_lower(st, Mb, candidate, None if st.has_real else b_best,
+    lower, Delta, fallback = certified_lower(st, Mb, candidate, None if st.has_real else b_best,
                                               verify_rtol=verify_rtol,
                                               real_rtol=real_eigenvalue_rtol)
     if st.has_real:

@@ -1,28 +1,28 @@
-"""μ upper bounds: complex D-scaling ``μ(M) ≤ inf_D σ̄(D_L M D_R⁻¹)`` (the paper's eq. 23)
-and, for real blocks, the mixed D-G bound.
+"""μ upper bounds: complex D-scaling ``μ(M) ≤ inf_D σ̄(D_L M D_R⁻¹)`` (the paper's eq. 23),
+vectorized over a batch of frequencies (Packard & Doyle 1993, sec. 9).
 
-Complex method (Packard & Doyle 1993, sec. 9; vectorized over a batch of frequencies):
-
-1. **Perron start.**  With ``N_ij = ‖M_ij‖₂`` the matrix of block norms and
-   ``x``, ``y`` its right and left Perron vectors, ``d_i = sqrt(y_i / x_i)`` makes the
-   two Perron vectors of ``D N D⁻¹`` equal, so ``σ̄(D N D⁻¹) = ρ(N)``, a cheap and
-   usually close starting scaling (Safonov 1982).
-2. **Quasi-Newton on the scalings.**  ``σ̄`` is not differentiable where the largest
-   singular values coalesce, which is where the optimum usually is.  We minimize the
-   smooth log-sum-exp surrogate
+1. **Start.**  Structures of full and 1×1 blocks (diagonal scalings): the block Osborne
+   balancing (:func:`robustfdi.robust.mu_scaling.osborne_start`, elementwise); others: the
+   Perron scalings of the block-norm matrix (Safonov 1982).  A frequency whose start is
+   already certified (below) is finished.
+2. **Smoothed minimization.**  ``σ̄`` is not differentiable where the largest singular
+   values coalesce, which is where the optimum usually is.  We minimize the smooth
+   log-sum-exp surrogate
 
        f_t(D) = (1/t) log Σ_k σ_k(D_L M D_R⁻¹)^t,   log σ̄ ≤ f_t ≤ log σ̄ + log(n)/t,
 
-   by BFGS for an increasing sequence of sharpness ``t`` (continuation), each stage
-   warm-started from the previous one.  Full blocks use ``d_i = exp(x_i)`` (σ̄ is
-   convex in log d); a repeated scalar block uses a lower-triangular ``L_i`` with a
-   positive diagonal, reported as the Hermitian ``(L_iᴴ L_i)^½`` (same σ̄: the polar
-   factor is a block unitary).  The gradient of ``f_t`` is exact:
-   ``df = Re tr(dD_L D_L⁻¹ Pᴸ) − Re tr(dD_R D_R⁻¹ Pᴿ)`` with
-   ``Pᴸ = U diag(w) Uᴴ``, ``Pᴿ = V diag(w) Vᴴ``, ``w = softmax(t log σ)``.
+   for an increasing sequence of sharpness ``t`` (continuation), each stage warm-started
+   from the previous one.  Diagonal scalings: damped Newton with the exact Hessian
+   (:mod:`robustfdi.robust.mu_newton`), one batched ``eigh`` per step, a few steps per
+   stage.  Repeated blocks: BFGS (:mod:`robustfdi.robust.mu_bfgs`) on a lower-triangular
+   ``L_i`` with a positive diagonal, reported as the Hermitian ``(L_iᴴ L_i)^½`` (same σ̄:
+   the polar factor is a block unitary), with the exact gradient
+   ``df = Re tr(dD_L D_L⁻¹ Pᴸ) − Re tr(dD_R D_R⁻¹ Pᴿ)``, ``Pᴸ = U diag(w) Uᴴ``,
+   ``Pᴿ = V diag(w) Vᴴ``, ``w = softmax(t log σ)``.
 3. The returned bound is the smallest true ``σ̄`` met at any evaluated point, so it is
    a valid upper bound whatever the optimizer does; its accuracy is measured in the
-   tests against the lower bound (equal to μ for ≤ 3 full blocks) and against SLICOT.
+   tests against the lower bound (equal to μ for ≤ 3 full blocks), SLICOT and the
+   previous release.
 
 The mixed real/complex D-G bound is :mod:`robustfdi.robust.mu_upper_mixed`.
 """
@@ -31,14 +31,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from robustfdi.robust.mu_bfgs import PARAMETER_LIMIT, batched_bfgs
-from robustfdi.robust.mu_lower import (block_norms, complex_power_iteration, eigen_score, leading_singular,
+from robustfdi.robust.mu_bfgs import batched_bfgs
+from robustfdi.robust.mu_lower import (eigen_score, leading_singular,
                                        singular_subspace_candidates, structured_unitary)
 from robustfdi.robust.mu_newton import newton_dscaled_norm
-from robustfdi.robust.mu_scaling import DScaling, perron_start
+from robustfdi.robust.mu_scaling import DScaling
 from robustfdi.robust.mu_structure import BlockStructure
 
-__all__ = ["minimize_dscaled_norm", "certified_gap", "left_solve", "power_iteration_start", "SHARPNESS",
+__all__ = ["minimize_dscaled_norm", "certified_gap", "left_solve", "SHARPNESS",
            "NEWTON_SHARPNESS"]
 
 # Gradient norm of log σ̄ (w.r.t. the log-scalings) below which a smooth point is optimal.
@@ -115,32 +115,6 @@ def certified_gap(structure: BlockStructure, M: np.ndarray, A: np.ndarray, D_lef
         val, _ = eigen_score(M, structured_unitary(structure, u, v), x, screen_rtol=_GAP_SCREEN_RTOL)
         lower = np.maximum(lower, val)
     return s[:, 0], lower
-
-
-def power_iteration_start(structure: BlockStructure, M: np.ndarray, *, iterations: int = 60):
-    """Scalings x (nw, P) for full-block structures from the Packard–Doyle power iteration.
-
-    At a fixed point ``M a = β b``, ``Mᴴ η = β w`` of :func:`complex_power_iteration`
-    (a = Q b, η = Qᴴ w), ``d_i² = |w_i| / |b_i|`` makes ``x = D_R a``, ``y = D_L b`` a
-    singular pair of ``D_L M D_R⁻¹`` with value β (Packard & Doyle 1993, sec. 9.2): where β
-    is μ, these are the optimal scalings.  Started from M's leading singular vectors; rows
-    with a vanishing block get the Perron scalings.  Returns (x, (score, Q, λ, b, w)) with
-    the power iteration's result, a lower-bound candidate.
-    """
-    U, _, Vh = np.linalg.svd(M, full_matrices=False)
-    result = complex_power_iteration(structure, M, U[:, :, 0], np.conj(Vh[:, 0, :]), iterations=iterations,
-                                     stall_checks=2, stall_rtol=1e-13)
-    b, w = result[3], result[4]
-    nb = block_norms(b, structure.in_starts, structure.in_block)
-    nw = block_norms(w, structure.out_starts, structure.out_block)
-    ok = np.all((nb > 1e-150) & (nw > 1e-150), axis=1)
-    logd = 0.5 * (np.log(np.where(ok[:, None], nw, 1.0)) - np.log(np.where(ok[:, None], nb, 1.0)))
-    logd -= logd[:, -1:]
-    x = np.clip(logd, -PARAMETER_LIMIT, PARAMETER_LIMIT)
-    if not np.all(ok):
-        bad = np.flatnonzero(~ok)
-        x[bad] = DScaling(structure).from_scalars(perron_start(structure, M[bad]))
-    return x, result
 
 
 def minimize_dscaled_norm(structure: BlockStructure, M: np.ndarray, x0: np.ndarray, *,
