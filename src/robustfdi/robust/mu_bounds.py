@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from robustfdi.errors import VerificationError
-from robustfdi.robust.mu_lower import (complex_power_iteration, eigen_score, leading_singular,
-                                       singular_subspace_candidates, structured_unitary)
+from robustfdi.robust.mu_lower import (complex_power_iteration, eigen_score, leading_singular, staged_candidates,
+                                       structured_unitary)
 from robustfdi.robust.mu_lower_certificate import certified_lower
 from robustfdi.robust.mu_lower_mixed import mixed_lower_bound
 from robustfdi.robust.mu_structure import BlockStructure
@@ -138,14 +138,19 @@ def _subspace_lower(st, M, Dl, Dr):
     best, Q_best = np.full(nw, -1.0), np.zeros((nw, st.n_out, st.n_in), dtype=complex)
     lam_best = np.zeros(nw, dtype=complex)
     b_best, w_best = np.zeros((nw, st.n_in), dtype=complex), np.zeros((nw, st.n_out), dtype=complex)
-    for u, v in singular_subspace_candidates(st, U, V):
+
+    def score(rows, u, v):
         Q = structured_unitary(st, u, v)
-        b = left_solve(Dl, u)
+        b = left_solve(Dl[rows], u)
         b /= np.linalg.norm(b, axis=1)[:, None]
-        val, lam, b = eigen_score(M, Q, b, return_vectors=True)
-        k = val > best
-        best[k], Q_best[k], lam_best[k], b_best[k] = val[k], Q[k], lam[k], b[k]
-        w_best[k] = np.einsum("kij,kj->ki", Dr[k], v[k])
+        val, lam, b = eigen_score(M[rows], Q, b, return_vectors=True)
+        better = val > best[rows]
+        k = rows[better]
+        best[k], Q_best[k], lam_best[k], b_best[k] = val[better], Q[better], lam[better], b[better]
+        w_best[k] = np.einsum("kij,kj->ki", Dr[k], v[better])
+        return np.maximum(val, best[rows])
+
+    staged_candidates(st, U, V, s[:, 0], score)
     return (best, Q_best, lam_best, b_best, w_best), s[:, 0]
 
 

@@ -22,7 +22,8 @@ import numpy as np
 from robustfdi.robust.mu_structure import BlockStructure
 
 __all__ = ["structured_unitary", "complex_power_iteration", "spectral_lower_bound", "singular_subspace_candidates",
-           "block_norms", "rayleigh_eigenpair", "accurate_rayleigh", "eigen_score", "leading_singular"]
+           "block_norms", "rayleigh_eigenpair", "accurate_rayleigh", "eigen_score", "leading_singular",
+           "staged_candidates"]
 
 _TINY = 1e-300
 # Norms below this (squares below 1e-280, near the subnormal range) are recomputed scaled.
@@ -180,6 +181,26 @@ def leading_singular(A: np.ndarray, count: int = 2):
     inv = np.divide(1.0, top, out=np.zeros_like(top), where=top > 1e-300)
     far = (AH @ near if left else A @ near) * inv[:, None, :]
     return (sigma, near, far) if left else (sigma, far, near)
+
+
+# The double-σ̄ (Bloch) candidate is formed only where the leading pair's bound is more than
+# this (relative) below σ̄: it could not raise the bound by more.
+SECOND_CANDIDATE_RTOL = 1e-12
+
+
+def staged_candidates(structure: BlockStructure, U: np.ndarray, V: np.ndarray, sigma_max: np.ndarray, score):
+    """Run ``score(rows, u, v) -> bound`` (nw,) on the candidates of
+    :func:`singular_subspace_candidates`: the leading pair on every row, the double-σ̄ one only
+    on the rows whose bound so far is below ``sigma_max·(1 − SECOND_CANDIDATE_RTOL)``."""
+    nw = U.shape[0]
+    best = np.full(nw, -1.0)
+    rows = np.arange(nw)
+    best[rows] = score(rows, U[:, :, 0], V[:, :, 0])
+    rows = np.flatnonzero(best < sigma_max * (1.0 - SECOND_CANDIDATE_RTOL))
+    if rows.size:
+        for u, v in singular_subspace_candidates(structure, U[rows], V[rows])[1:]:
+            best[rows] = np.maximum(best[rows], score(rows, u, v))
+    return best
 
 
 def _normalized(v: np.ndarray) -> np.ndarray:

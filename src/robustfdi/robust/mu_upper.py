@@ -32,8 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from robustfdi.robust.mu_bfgs import batched_bfgs
-from robustfdi.robust.mu_lower import (eigen_score, leading_singular,
-                                       singular_subspace_candidates, structured_unitary)
+from robustfdi.robust.mu_lower import eigen_score, leading_singular, staged_candidates, structured_unitary
 from robustfdi.robust.mu_newton import newton_dscaled_norm
 from robustfdi.robust.mu_scaling import DScaling
 from robustfdi.robust.mu_structure import BlockStructure
@@ -108,13 +107,13 @@ def certified_gap(structure: BlockStructure, M: np.ndarray, A: np.ndarray, D_lef
     (:func:`robustfdi.robust.mu_lower.singular_subspace_candidates`), an eigenvalue of MQ
     from the eigenvector estimate x = D_L⁻¹u (:func:`eigen_score`; 0 where x is far off)."""
     s, U, V = leading_singular(A)
-    lower = np.zeros(A.shape[0])
-    for u, v in singular_subspace_candidates(structure, U, V):
-        x = left_solve(D_left, u)
+
+    def score(rows, u, v):
+        x = left_solve(D_left[rows], u)
         x /= np.linalg.norm(x, axis=1)[:, None]
-        val, _ = eigen_score(M, structured_unitary(structure, u, v), x, screen_rtol=_GAP_SCREEN_RTOL)
-        lower = np.maximum(lower, val)
-    return s[:, 0], lower
+        return eigen_score(M[rows], structured_unitary(structure, u, v), x, screen_rtol=_GAP_SCREEN_RTOL)[0]
+
+    return s[:, 0], np.maximum(staged_candidates(structure, U, V, s[:, 0], score), 0.0)
 
 
 def minimize_dscaled_norm(structure: BlockStructure, M: np.ndarray, x0: np.ndarray, *,
