@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robustfdi.robust.mu_lower import complex_power_iteration, spectral_lower_bound
+from robustfdi.robust.mu_lower import complex_power_iteration, leading_singular, spectral_lower_bound
 from robustfdi.robust.mu_structure import FULL, REAL_SCALAR, BlockStructure
 
 __all__ = ["mixed_lower_bound"]
@@ -59,13 +59,20 @@ class _RealSplit:
 
 
 def _mixed_value(split: _RealSplit, M, delta, b, w, iterations):
-    """g(δ) = max(‖δ‖_∞, 1/μ_lb(F(δ))): the size of the Δ that δ leads to, with its pieces."""
+    """g(δ) = max(‖δ‖_∞, 1/μ_lb(F(δ))): the size of the Δ that δ leads to, with the vectors
+    (b, w) of the complex part (a warm start of the next evaluation).  A single full complex
+    block has μ_c(F) = σ̄(F) exactly (Q = v uᴴ from the leading singular pair makes σ̄ an
+    eigenvalue of FQ), taken from :func:`leading_singular` instead of the power iteration."""
     F = split.reduced(M, delta)
-    val, Q, lam, b, w = complex_power_iteration(split.complex, F, b, w, iterations=iterations,
-                                                check_every=iterations)
+    if len(split.complex) == 1 and split.complex.full[0]:
+        sigma, U, V = leading_singular(F, count=1)
+        val, b, w = sigma[:, 0], U[:, :, 0], V[:, :, 0]
+    else:
+        val, _, _, b, w = complex_power_iteration(split.complex, F, b, w, iterations=iterations,
+                                                  check_every=iterations)
     with np.errstate(divide="ignore"):
         size = np.maximum(np.max(np.abs(delta), axis=1), np.where(val > 0, 1.0 / np.maximum(val, _TINY), np.inf))
-    return size, Q, lam, b, w
+    return size, b, w
 
 
 def _pattern_search(value, x0, step0, *, iterations, min_step_ratio, target, lower=None, upper=None):
@@ -135,7 +142,7 @@ def mixed_lower_bound(structure: BlockStructure, M: np.ndarray, upper: np.ndarra
     bw = {"b": b0[:, split.cplx_rows], "w": w0[:, split.cplx_cols]}
 
     def value(idx, delta):
-        size, _, _, b, w = _mixed_value(split, M[idx], delta, bw["b"][idx], bw["w"][idx], iterations)
+        size, b, w = _mixed_value(split, M[idx], delta, bw["b"][idx], bw["w"][idx], iterations)
         bw["b"][idx], bw["w"][idx] = b, w       # warm start of the next evaluation
         return size
 
