@@ -97,15 +97,16 @@ class _ScaledGram:
         for Yk in Yi:
             P = Yk @ np.conj(np.swapaxes(Y, 1, 2))
             Gi.append(P + np.conj(np.swapaxes(P, 1, 2)))
-        p = len(Yi)
-        grad_F = np.stack([np.einsum("kaa,ka->k", G.real, psi) for G in Gi], axis=1)
-        hess_F = np.empty((x.shape[0], p, p))
+        D1 = np.stack(Gi, axis=1)                                             # (nw, p, n, n)
+        grad_F = np.einsum("kiaa,ka->ki", D1.real, psi)
+        hess_F = np.real(np.einsum("kab,kiab,kjba->kij", psi1, D1, D1))
         for i, j in self.pairs:
             Yij = VH @ ((self.S[i] * self.S[j]) * A)
             diag = 2.0 * np.real(np.sum(Yij * np.conj(Y) + Yi[i] * np.conj(Yi[j]), axis=2))
             second = np.einsum("ka,ka->k", diag, psi)
-            coupling = np.real(np.einsum("kab,kab,kba->k", psi1, Gi[i], Gi[j]))
-            hess_F[:, i, j] = hess_F[:, j, i] = second + coupling
+            hess_F[:, i, j] += second
+            if i != j:
+                hess_F[:, j, i] += second
         f = np.log(F) / t + 0.5 * np.log(c)
         grad = grad_F / (t * F[:, None])
         hess = hess_F / (t * F[:, None, None]) - t * grad[:, :, None] * grad[:, None, :]

@@ -112,22 +112,20 @@ class _DGNewton:
             X = Vk[:, :, None] * Z[:, row, None, :]
             first.append(1j * (X - np.conj(np.swapaxes(X, 1, 2))))
         p, n_all = len(Zi), len(first)
-        grad_F = np.stack([np.einsum("kaa,ka->k", Hk.real, psi) for Hk in first], axis=1)
-        hess_F = np.empty((x.shape[0], n_all, n_all))
-        for i in range(n_all):
-            for j in range(i, n_all):
-                if i < p and j < p:
-                    Zij = ((self.S[i] * self.S[j]) * N) @ V
-                    diag = (2.0 * np.real(np.sum(np.conj(Z) * Zij + np.conj(Zi[i]) * Zi[j], axis=1))
-                            - 2.0 * np.imag(np.einsum("kac,kca->ka", Gt, Zij)))
-                elif i < p:
-                    k = j - p
-                    diag = -2.0 * np.imag(Vc[k] * Zi[i][:, g_rows[k], :])
-                else:
-                    diag = np.zeros_like(psi)
-                second = np.einsum("ka,ka->k", diag, psi)
-                coupling = np.real(np.einsum("kab,kab,kba->k", psi1, first[i], first[j]))
-                hess_F[:, i, j] = hess_F[:, j, i] = second + coupling
+        D1 = np.stack(first, axis=1)                                          # (nw, P, n, n)
+        grad_F = np.einsum("kiaa,ka->ki", D1.real, psi)
+        coupling = np.real(np.einsum("kab,kiab,kjba->kij", psi1, D1, D1))
+        second = np.zeros((x.shape[0], n_all, n_all))
+        for i in range(p):
+            for j in range(i, p):
+                Zij = ((self.S[i] * self.S[j]) * N) @ V
+                diag = (2.0 * np.real(np.sum(np.conj(Z) * Zij + np.conj(Zi[i]) * Zi[j], axis=1))
+                        - 2.0 * np.imag(np.einsum("kac,kca->ka", Gt, Zij)))
+                second[:, i, j] = second[:, j, i] = np.einsum("ka,ka->k", diag, psi)
+            for k, row in enumerate(g_rows):
+                diag = -2.0 * np.imag(Vc[k] * Zi[i][:, row, :])
+                second[:, i, p + k] = second[:, p + k, i] = np.einsum("ka,ka->k", diag, psi)
+        hess_F = second + coupling
         rf = r[:, 0]
         f = c + np.log(F) / rf
         grad = grad_F / (rf * F)[:, None]
