@@ -150,7 +150,7 @@ def _subspace_lower(st, M, Dl, Dr):
         w_best[k] = np.einsum("kij,kj->ki", Dr[k], v[better])
         return np.maximum(val, best[rows])
 
-    staged_candidates(st, U, V, s[:, 0], score)
+    staged_candidates(st, U, V, s, score)
     return (best, Q_best, lam_best, b_best, w_best), s[:, 0]
 
 

@@ -188,15 +188,21 @@ def leading_singular(A: np.ndarray, count: int = 2):
 SECOND_CANDIDATE_RTOL = 1e-12
 
 
-def staged_candidates(structure: BlockStructure, U: np.ndarray, V: np.ndarray, sigma_max: np.ndarray, score):
+def staged_candidates(structure: BlockStructure, U: np.ndarray, V: np.ndarray, sigma: np.ndarray, score,
+                      double_rtol=None):
     """Run ``score(rows, u, v) -> bound`` (nw,) on the candidates of
-    :func:`singular_subspace_candidates`: the leading pair on every row, the double-σ̄ one only
-    on the rows whose bound so far is below ``sigma_max·(1 − SECOND_CANDIDATE_RTOL)``."""
+    :func:`singular_subspace_candidates` (``sigma`` the singular values, descending): the
+    leading pair on every row, the double-σ̄ one only on the rows whose bound so far is below
+    ``σ̄·(1 − SECOND_CANDIDATE_RTOL)`` and, with ``double_rtol``, whose σ₂ ≥ σ̄·(1 − double_rtol)
+    (a screen for callers that only need a candidate reaching σ̄)."""
     nw = U.shape[0]
     best = np.full(nw, -1.0)
     rows = np.arange(nw)
     best[rows] = score(rows, U[:, :, 0], V[:, :, 0])
-    rows = np.flatnonzero(best < sigma_max * (1.0 - SECOND_CANDIDATE_RTOL))
+    need = best < sigma[:, 0] * (1.0 - SECOND_CANDIDATE_RTOL)
+    if double_rtol is not None and sigma.shape[1] > 1:
+        need &= sigma[:, 1] >= sigma[:, 0] * (1.0 - double_rtol)
+    rows = np.flatnonzero(need)
     if rows.size:
         for u, v in singular_subspace_candidates(structure, U[rows], V[rows])[1:]:
             best[rows] = np.maximum(best[rows], score(rows, u, v))

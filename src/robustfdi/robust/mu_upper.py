@@ -93,6 +93,12 @@ def _evaluate_complex(scaling: DScaling, M, x, t):
 _GAP_SCREEN_RTOL = 1e-6
 
 
+# certified_gap: the double-σ̄ candidate is tried only where σ₂ ≥ σ̄·(1 − this): it is built
+# for a double σ̄ and is not expected to reach ρ(MQ) = σ̄·(1 − gap_rtol) elsewhere.  This only
+# decides whether a frequency stops early; it never enters a bound.
+_GAP_DOUBLE_RTOL = 1e-4
+
+
 def left_solve(D_left: np.ndarray, u: np.ndarray) -> np.ndarray:
     """D_L⁻¹u per row: an elementwise division where every D_L is diagonal."""
     diagonal = np.diagonal(D_left, axis1=1, axis2=2)
@@ -113,7 +119,7 @@ def certified_gap(structure: BlockStructure, M: np.ndarray, A: np.ndarray, D_lef
         x /= np.linalg.norm(x, axis=1)[:, None]
         return eigen_score(M[rows], structured_unitary(structure, u, v), x, screen_rtol=_GAP_SCREEN_RTOL)[0]
 
-    return s[:, 0], np.maximum(staged_candidates(structure, U, V, s[:, 0], score), 0.0)
+    return s[:, 0], np.maximum(staged_candidates(structure, U, V, s, score, double_rtol=_GAP_DOUBLE_RTOL), 0.0)
 
 
 def minimize_dscaled_norm(structure: BlockStructure, M: np.ndarray, x0: np.ndarray, *,
