@@ -67,7 +67,9 @@ def test_distillation_dk_reaches_the_published_mu(distillation, dk_result):
     assert first.dscale_order == 0 and first.controller_order == 6
     assert first.gamma == pytest.approx(1.18, abs=0.005)  # S&P's first H-inf step
     assert dk_result.mu_peak <= 1.03                      # S&P: about 1.02
-    assert "failed" not in dk_result.stop_reason          # every K step succeeds (no fallbacks)
+    assert "failed" not in dk_result.stop_reason          # every K step succeeds
+    # at the default tolerance, or at a backed-off one that hinfsyn certified in its place
+    assert all(r.hinf_rtol in (1e-3, 1e-2, 1e-1) for r in dk_result.iterations)
     assert dk_result.mu_peak_lower <= dk_result.mu_peak
     # the kept iterate is the best one, and its verified (dense-grid) peak agrees with
     # the iteration grid's to the grid resolution (the dense grid can only find more)
@@ -80,6 +82,19 @@ def test_distillation_dk_reaches_the_published_mu(distillation, dk_result):
     N = lft_lower(distillation, dk_result.K, 2, 2)
     assert np.max(np.real(np.linalg.eigvals(N.A))) < 0
     assert dk_result.K.nstates == distillation.nstates + best.dscale_order
+
+
+@pytest.mark.slow
+def test_k_step_backs_off_where_no_controller_at_the_optimum_is_representable(distillation, dk_result):
+    # S&P distillation, iteration 7: every central controller within 1e-3 of the optimum
+    # overshoots its gamma (1.0162 -> 1.088) in double precision; without the back-off the
+    # loop ends there, with it the iteration is certified at 1e-2 and the loop goes on
+    backed_off = [r.iteration for r in dk_result.iterations if r.hinf_rtol > 1e-3]
+    assert backed_off and len(dk_result.iterations) == 8
+    without = dksyn(distillation, 2, 2, BLOCKS, w=GRID, max_dscale_order=4, max_iter=backed_off[0],
+                    hinf_backoff=())
+    assert f"iteration {backed_off[0]} failed: no central controller" in without.stop_reason
+    assert [r.mu_upper for r in without.iterations] == [r.mu_upper for r in dk_result.iterations[:backed_off[0] - 1]]
 
 
 @pytest.mark.slow
@@ -171,6 +186,8 @@ def test_bad_input(distillation):
         dksyn(distillation, 2, 2, BLOCKS, w=[1.0, 0.5])
     with pytest.raises(InputError, match="initial_dscales"):
         dksyn(distillation, 2, 2, BLOCKS, initial_dscales=[control.ss([], [], [], [[1.0]])])
+    with pytest.raises(InputError, match="hinf_backoff"):
+        dksyn(distillation, 2, 2, BLOCKS, hinf_backoff=(0.5,))
     grid = default_frequency_grid()
     assert grid.size == 181 and grid[0] == pytest.approx(1e-6) and grid[-1] == pytest.approx(1e3)
 

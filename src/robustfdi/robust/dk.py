@@ -79,7 +79,9 @@ class DKIteration:
     of the fits; ``seconds`` the wall time of the iteration, of which ``seconds_d_step``
     went into the D-scale fits, ``seconds_k_step`` into the H∞ synthesis (with its
     certificate) and ``seconds_mu_step`` into the closed loop's μ bounds on the grid;
-    ``mu_upper_grid`` is the μ upper bound of F_l(P, K) at each grid frequency.
+    ``mu_upper_grid`` is the μ upper bound of F_l(P, K) at each grid frequency;
+    ``hinf_rtol`` the γ tolerance the K step was certified at (``dksyn``'s ``hinf_rtol``,
+    or a backed-off one, see ``hinf_backoff``).
     """
 
     iteration: int
@@ -99,6 +101,7 @@ class DKIteration:
     seconds_k_step: float = 0.0
     seconds_mu_step: float = 0.0
     mu_upper_grid: tuple = field(default=(), repr=False, compare=False)
+    hinf_rtol: float = float("nan")
 
     def to_dict(self) -> dict:
         return {
@@ -117,6 +120,7 @@ class DKIteration:
             "seconds_k_step": float(self.seconds_k_step),
             "seconds_mu_step": float(self.seconds_mu_step),
             "mu_upper_grid": [float(x) for x in self.mu_upper_grid],
+            "hinf_rtol": float(self.hinf_rtol),
         }
 
 
@@ -201,20 +205,34 @@ class DKResult:
 # --------------------------------------------------------------------------- steps
 
 
-def _k_step(P_scaled, nmeas, ncon, gamma_factor, hinf_rtol, hinf_tolerances):
+def _k_step(P_scaled, nmeas, ncon, gamma_factor, hinf_rtol, hinf_tolerances, hinf_backoff):
     """H∞ controller of the scaled plant (:func:`robustfdi.robust.hinf.hinfsyn`, certified
-    by the independent closed-loop norm); with ``gamma_factor > 1`` the central controller
-    at ``gamma_factor`` times the bisected optimal γ.
+    by the independent closed-loop norm) and the γ tolerance it was certified at; with
+    ``gamma_factor > 1`` the central controller at ``gamma_factor`` times the bisected
+    optimal γ.
 
     The scaled plant spans many time scales (slow weights and D-scale zeros, fast D-scale
-    poles); ``hinfsyn`` balances it and judges each γ by scale-aware tests, so one call
-    suffices in any realization (no fallbacks).
+    poles); ``hinfsyn`` balances it and judges each γ by scale-aware tests.  On a D-scaled
+    plant with ‖X‖ ~ 1e9 no double-precision central controller within ``hinf_rtol`` of
+    the optimum may pass the independent check (``hinfsyn``'s documented limitation; the
+    S&P distillation case, iteration 7: controllers designed for γ 1.0162-1.0168 achieve
+    1.065-1.120).  Then the synthesis is repeated with ``hinf_rtol`` times each factor of
+    ``hinf_backoff`` in turn (a certified controller up to that much above the optimum);
+    the last failure is raised.
     """
-    result = hinfsyn(P_scaled, nmeas, ncon, rtol=hinf_rtol, tolerances=hinf_tolerances)
+    factors = (1.0, *hinf_backoff)
+    for attempt, factor in enumerate(factors):
+        rtol = hinf_rtol * factor
+        try:
+            result = hinfsyn(P_scaled, nmeas, ncon, rtol=rtol, tolerances=hinf_tolerances)
+            break
+        except VerificationError:
+            if attempt == len(factors) - 1:
+                raise
     if gamma_factor > 1.0:
-        result = hinf_controller(P_scaled, nmeas, ncon, gamma_factor * result.gamma, rtol=hinf_rtol,
+        result = hinf_controller(P_scaled, nmeas, ncon, gamma_factor * result.gamma, rtol=rtol,
                                  tolerances=hinf_tolerances)
-    return result
+    return result, rtol
 
 
 def _closed_loop_response(P, K, nmeas, ncon, w):
@@ -328,7 +346,7 @@ def _validate(P, nmeas, ncon, blocks, max_iter, max_dscale_order, tol, gamma_fac
 
 def dksyn(P: control.StateSpace, nmeas: int, ncon: int, blocks, *, max_iter: int = 15,
           max_dscale_order: int = 4, tol: float = 0.0, w=None, gamma_factor: float = 1.0,
-          hinf_rtol: float = 1e-3, hinf_tolerances=None,
+          hinf_rtol: float = 1e-3, hinf_tolerances=None, hinf_backoff=(10.0, 100.0),
           patience: int = 2, weight_exponent: float = 2.0,
           order_rtol: float = 1e-4, curvature_step: float = 0.05, progress=None,
           fit_options: dict | None = None, initial_dscales=None) -> DKResult:
@@ -354,6 +372,10 @@ def dksyn(P: control.StateSpace, nmeas: int, ncon: int, blocks, *, max_iter: int
         optimal; 1.05 gives better-conditioned controllers at a small cost in μ).
     hinf_rtol : relative tolerance of the γ bisection.
     hinf_tolerances : ``hinf.HinfTolerances`` for the K steps (None: hinfsyn's defaults).
+    hinf_backoff : factors of ``hinf_rtol`` tried in turn when no central controller within
+        ``hinf_rtol`` of the optimum passes the independent check (see ``_k_step``); each
+        iteration records the tolerance it used (``DKIteration.hinf_rtol``); ``()`` turns
+        the back-off off (such an iteration then ends the loop).
     patience : stop after this many consecutive iterations without a better μ peak;
         also the window of the ``tol`` test.
     weight_exponent : the D fit weights are (μ̄(ω)/max μ̄)^weight_exponent.
@@ -387,6 +409,9 @@ def dksyn(P: control.StateSpace, nmeas: int, ncon: int, blocks, *, max_iter: int
     ends the loop (``stop_reason`` says why) and the best finished iterate is returned.
     """
     dims, w = _validate(P, nmeas, ncon, blocks, max_iter, max_dscale_order, tol, gamma_factor, w)
+    if not all(np.isfinite(f) and f > 1.0 and hinf_rtol * f < 1.0 for f in hinf_backoff):
+        raise InputError(f"hinf_backoff factors must be > 1 with hinf_rtol x factor < 1, got {tuple(hinf_backoff)} "
+                         f"(hinf_rtol = {hinf_rtol})")
     if initial_dscales is not None and len(initial_dscales) != len(dims):
         raise InputError(f"initial_dscales needs one D scale per block ({len(dims)}), got {len(initial_dscales)}")
     fit_options = {"starts": 2, **(fit_options or {})}
@@ -410,7 +435,8 @@ def dksyn(P: control.StateSpace, nmeas: int, ncon: int, blocks, *, max_iter: int
             P_scaled = P if k == 1 and initial_dscales is None else scale_plant(P, nmeas, ncon, blocks,
                                                                                 list(dscales))
             try:
-                hinf = _k_step(P_scaled, nmeas, ncon, gamma_factor, hinf_rtol, hinf_tolerances)
+                hinf, k_rtol = _k_step(P_scaled, nmeas, ncon, gamma_factor, hinf_rtol, hinf_tolerances,
+                                       tuple(hinf_backoff))
                 k_done = time.perf_counter()
                 _, Nw = _closed_loop_response(P, hinf.K, nmeas, ncon, w)
                 bounds = mussv(Nw, blocks)
@@ -430,7 +456,7 @@ def dksyn(P: control.StateSpace, nmeas: int, ncon: int, blocks, *, max_iter: int
                 fit_bound=float(fit_bound), fit_errors=tuple(fit_errors),
                 seconds=end - start, K=hinf.K, dscales=dscales,
                 seconds_d_step=d_done - start, seconds_k_step=k_done - d_done,
-                seconds_mu_step=end - k_done, mu_upper_grid=tuple(upper.tolist()),
+                seconds_mu_step=end - k_done, mu_upper_grid=tuple(upper.tolist()), hinf_rtol=k_rtol,
             )
             records.append(record)
             if best is None or record.mu_upper < best.mu_upper:
