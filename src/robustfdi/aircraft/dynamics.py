@@ -47,6 +47,9 @@ def derivatives_and_an(
     w_gust: float = 0.0,
 ) -> tuple[float, float, float, float, float, float]:
     """(VT', alpha', theta', q', power', an_g) at one state; all scalars, units as in the module doc."""
+    # Python floats: the same IEEE arithmetic as numpy scalars (the solver's state entries)
+    # at half the cost per operation
+    vt, alpha, theta, q, power = float(vt), float(alpha), float(theta), float(q), float(power)
     qbar = atmosphere.dynamic_pressure(vt, altitude_ft)
     mach = atmosphere.mach(vt, altitude_ft)
     alpha_aero_deg = math.degrees(alpha + w_gust / vt)

@@ -49,7 +49,12 @@ class UniformAxis:
         gives the book's linear extrapolation.
         """
         s = (x - self.start) / self.step
-        k = min(max(math.floor(s), 0), self.count - 2)
+        k = math.floor(s)
+        # clamped by comparisons, not min/max: this runs ~10 times per ODE right-hand side
+        if k < 0:
+            k = 0
+        elif k > self.count - 2:
+            k = self.count - 2
         return k, s - k
 
 
@@ -67,16 +72,17 @@ class UniformTable:
         if array.shape[-len(axes):] != expected:
             raise ValueError(f"table shape {array.shape} does not match axes {expected}")
         self.axes = axes
+        self._first, self._one_axis = axes[0], len(axes) == 1
         self._values = array.tolist()
         self.values = array
 
     def __call__(self, *x: float) -> float:
         """Interpolated value at the point ``x`` (one coordinate per axis)."""
-        if len(self.axes) == 1:
-            k, f = self.axes[0].cell(x[0])
+        if self._one_axis:
+            k, f = self._first.cell(x[0])
             row = self._values
             return row[k] + f * (row[k + 1] - row[k])
-        (i, fi), (j, fj) = self.axes[0].cell(x[0]), self.axes[1].cell(x[1])
+        (i, fi), (j, fj) = self._first.cell(x[0]), self.axes[1].cell(x[1])
         lo, hi = self._values[i], self._values[i + 1]
         v0 = lo[j] + fj * (lo[j + 1] - lo[j])
         v1 = hi[j] + fj * (hi[j + 1] - hi[j])
@@ -84,9 +90,6 @@ class UniformTable:
 
     def lookup_rows(self, x: float, rows: tuple[int, ...]) -> list[float]:
         """Values of several 1-D functions stored as rows, all at the same abscissa."""
-        k, f = self.axes[0].cell(x)
-        out = []
-        for r in rows:
-            row = self._values[r]
-            out.append(row[k] + f * (row[k + 1] - row[k]))
-        return out
+        k, f = self._first.cell(x)
+        values = self._values
+        return [values[r][k] + f * (values[r][k + 1] - values[r][k]) for r in rows]

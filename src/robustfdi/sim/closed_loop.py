@@ -212,11 +212,23 @@ class ControllerSideWrapper:
         self.y_trim = np.asarray(y_trim, dtype=float)
         self.elevator_trim = float(elevator_trim)
         self.x0 = np.zeros(self._A.shape[0])
+        # the solver calls command and then derivative at the same (t, y): the input
+        # vector is built once per instant, in a buffer reused from call to call
+        self._u = np.zeros(self._B.shape[1])
+        self._u_at = None
 
     def _inputs(self, t, y):
-        noise = np.zeros(3) if self._noise is None else self._noise(t)
-        exogenous = [self.scenario.command(t), self.scenario.q_sensor_fault(t), *noise]
-        return np.concatenate([exogenous, np.asarray(y, dtype=float) - self.y_trim])
+        y = np.asarray(y, dtype=float)
+        key = (t, *y.tolist())
+        if key != self._u_at:
+            u = self._u
+            u[0] = self.scenario.command(t)
+            u[1] = self.scenario.q_sensor_fault(t)
+            if self._noise is not None:
+                u[2:5] = self._noise(t)
+            np.subtract(y, self.y_trim, out=u[5:])
+            self._u_at = key
+        return self._u
 
     def derivative(self, t, xc, y):
         return self._A @ xc + self._B @ self._inputs(t, y)

@@ -25,6 +25,7 @@ first-order-hold discretization is exact.
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -65,6 +66,11 @@ class PiecewiseConstant:
 
     def __call__(self, t):
         """The signal at time(s) ``t`` (scalar or array)."""
+        if isinstance(t, float):
+            # the ODE right-hand side asks for one instant per call: bisect_right is
+            # searchsorted(side="right") without numpy's per-call overhead
+            index = bisect_right(self.times, t) - 1
+            return self.levels[index] if index >= 0 else 0.0
         t_arr = np.asarray(t, dtype=float)
         if not self.times:
             return np.zeros_like(t_arr) if t_arr.ndim else 0.0
