@@ -23,7 +23,7 @@ noise).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import control as ct
 import numpy as np
@@ -165,11 +165,14 @@ def simulate_lti(sys: ct.StateSpace, dt: float, u_zoh: np.ndarray, u_foh: np.nda
 
 @dataclass(frozen=True)
 class Run:
-    """Time histories of one closed-loop run: ``signals[name]`` sampled at ``t``."""
+    """Time histories of one closed-loop run: ``signals[name]`` sampled at ``t``;
+    ``simulation`` the nonlinear run's ``aircraft.SimulationResult`` (its states, e.g.
+    VT and theta; None for a linear run; not in :meth:`to_dict`)."""
 
     scenario: str
     t: np.ndarray
     signals: dict
+    simulation: object = field(default=None, repr=False, compare=False)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
@@ -251,7 +254,8 @@ def simulate_nonlinear(components: LoopComponents, scenario: Scenario, trim_poin
     +-25 deg and 60 deg/s.  Signals are deviations from trim sampled every ``dt`` of the
     scenario, named as in :func:`simulate_linear`; ``simulate_options`` (e.g. ``rtol``)
     go to ``simulate``; the altitude is held at the trim's (``hold_altitude=True``, the
-    4-state model the loop was designed on) unless they say otherwise.
+    4-state model the loop was designed on) unless they say otherwise.  The run's
+    ``simulation`` is the ``SimulationResult`` of ``simulate`` (the airframe states).
     """
     if simulate is None:
         from robustfdi.aircraft import simulate
@@ -271,4 +275,4 @@ def simulate_nonlinear(components: LoopComponents, scenario: Scenario, trim_poin
     signals.update(zip(wrapper.system.output_labels, side.T))
     signals.update(zip(EXOGENOUS, np.column_stack([scenario.deterministic_inputs(t),
                                                    scenario.noise_inputs(t)]).T))
-    return Run(scenario.name, t, signals)
+    return Run(scenario.name, t, signals, result)

@@ -122,14 +122,18 @@ def closed_loop_residual_noise(system, residuals, model) -> list[float]:
 
 
 def evaluate(plant, controller, filters: dict, main: str, preset: dict, limits: dict, out_dir: Path, *,
-             checked=None, noise_model=None):
+             checked=None, noise_model=None, keep_runs: dict | None = None):
     """Run the scenarios; returns ``(metrics, closed_loop_info, checks, figures)``.
 
     ``filters`` maps variant names to detection filters; ``main`` names the one the
     checks and figures use; ``checked`` the variants whose residual errors are checks
     (default all; ``main`` always); ``noise_model`` (ResidualNoiseModel) adds each
     variant's closed-loop residual noise; ``preset`` supplies ``[scenario]`` and
-    ``[fdi]``.  Figures are written into ``out_dir``.
+    ``[fdi]``.  Figures are written into ``out_dir``.  ``keep_runs`` (a dict), if given,
+    receives the main loop's ``components``, the noise-free fault ``scenario`` and its
+    ``linear`` and ``nonlinear`` runs (altitude held), for a diagnosis of the
+    ``nonlinear_vs_linear`` check without simulating them again
+    (:func:`robustfdi.study.nonlinear_deviation.diagnose`).
     """
     checked = set(filters if checked is None else checked) | {main}
     noise = noise_std(plant)
@@ -141,6 +145,9 @@ def evaluate(plant, controller, filters: dict, main: str, preset: dict, limits: 
     # altitude held at the trim's, as in the linear model (the paper's 4-state airframe):
     # the check measures the nonlinearity, not that modelling assumption (docs/VALIDATION.md)
     nonlinear = simulate_nonlinear(components, scenarios["faults"], plant.trim_point, hold_altitude=True)
+    if keep_runs is not None:
+        keep_runs.update(components=components, scenario=scenarios["faults"], linear=runs["faults"],
+                         nonlinear=nonlinear)
     elevator_trim = plant.trim_point.elevator_deg
     residuals = components.residual_signals  # residual_<fault name>, in fault order
     fault_signal = dict(zip(residuals, ("f_elevator", "f_q")))

@@ -19,8 +19,9 @@ with its linear peak.  A departure has few possible causes, and each leaves its 
   scales by ``s`` (exponent 1), while a mismatch of the linear model itself (a wrong
   linearization, a missing state) would not scale (exponent 0).
 
-:func:`diagnose` reruns the loop (linear and nonlinear) at amplitude scale ``s``
-(default 0.5) and at full amplitude with the nonlinear states recorded, measures the
+:func:`diagnose` runs the loop (linear and nonlinear) at amplitude scale ``s``
+(default 0.5), takes the full-amplitude pair from the caller (the study's check made it)
+or runs it, measures the
 limits' activity, the scaling exponent of each signal's relative departure and the
 flight-path excursion (VT, θ) that drives it, splits every signal's departure by
 nonlinear term (gravity, aerodynamics; :mod:`robustfdi.study.model_error`, verified by
@@ -98,28 +99,28 @@ def _scaled(signal: PiecewiseConstant, scale: float) -> PiecewiseConstant:
     return PiecewiseConstant(signal.times, tuple(scale * level for level in signal.levels))
 
 
+def _require_run(label, run, scenario):
+    if run.scenario != scenario.name or len(run.t) != len(scenario.time):
+        raise InputError(f"{label}: a run of scenario {run.scenario!r} with {len(run.t)} samples, expected "
+                         f"{scenario.name!r} with {len(scenario.time)}")
+
+
 def _relative(nonlinear, linear, signals) -> dict:
     return {s: float(np.max(np.abs(nonlinear[s] - linear[s])) / max(float(np.max(np.abs(linear[s]))), 1e-300))
             for s in signals}
 
 
-def _recording_simulate():
-    """``aircraft.simulate`` that keeps its last result (for the VT and θ histories)."""
-    from robustfdi.aircraft import simulate
-
-    kept = {}
-
-    def run(*args, **kwargs):
-        kept["result"] = simulate(*args, **kwargs)
-        return kept["result"]
-
-    return run, kept
-
-
 def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_tol: float = 0.25,
-             superposition_rtol: float = 1e-3, path=None) -> tuple[NonlinearDeviation, object]:
+             superposition_rtol: float = 1e-3, path=None, linear=None,
+             nonlinear=None) -> tuple[NonlinearDeviation, object]:
     """Diagnose the nonlinear-vs-linear departure of ``scenario`` (noise free) for the loop
     ``components`` (``sim.LoopComponents``) at ``trim_point``.
+
+    ``linear`` and ``nonlinear``: the full-amplitude runs of this loop and scenario if
+    already made (``sim.simulate_linear`` and ``sim.simulate_nonlinear`` with the
+    altitude held, as the study's check runs them); the nonlinear one must carry its
+    ``simulation`` (the states).  Given, they are used as they are, and only the
+    ``scale`` pair is simulated; None: both are simulated here.
 
     ``scale`` in (0, 1): the amplitude factor of the second pair of runs.
     ``exponent_tol``: a signal's departure counts as second order when its exponent is
@@ -139,10 +140,17 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
     small = replace(scenario, command=_scaled(scenario.command, scale),
                     elevator_fault=_scaled(scenario.elevator_fault, scale),
                     q_sensor_fault=_scaled(scenario.q_sensor_fault, scale))
-    simulate, kept = _recording_simulate()
-    linear = simulate_linear(components, scenario)
-    nonlinear = simulate_nonlinear(components, scenario, trim_point, simulate=simulate, hold_altitude=True)
-    states = np.asarray(kept["result"].states)
+    linear = simulate_linear(components, scenario) if linear is None else linear
+    if nonlinear is None:
+        nonlinear = simulate_nonlinear(components, scenario, trim_point, hold_altitude=True)
+    _require_run("linear", linear, scenario)
+    _require_run("nonlinear", nonlinear, scenario)
+    simulation = nonlinear.simulation
+    if simulation is None or not simulation.solver.get("hold_altitude", False):
+        raise InputError("nonlinear: expected a run of sim.simulate_nonlinear with hold_altitude=True (its "
+                         "simulation with the states), got "
+                         + ("no simulation" if simulation is None else "a run with the altitude free"))
+    states = np.asarray(simulation.states)
     linear_small = simulate_linear(components, small)
     nonlinear_small = simulate_nonlinear(components, small, trim_point, hold_altitude=True)
     full, reduced = _relative(nonlinear, linear, signals), _relative(nonlinear_small, linear_small, signals)
@@ -159,7 +167,7 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
     climb = states[:, 0] * np.sin(states[:, 2] - states[:, 1])
     altitude = np.concatenate([[0.0], np.cumsum(0.5 * (climb[1:] + climb[:-1]) * np.diff(nonlinear.t))])
     worst = max(full, key=full.get)
-    decomposition = decompose(components, scenario, trim_point, nonlinear, kept["result"], signals=signals,
+    decomposition = decompose(components, scenario, trim_point, nonlinear, simulation, signals=signals,
                               superposition_rtol=superposition_rtol)
     rejection = elevator_fault_rejection(components)
     limits_idle = rate < ELEVATOR_RATE_LIMIT_DEG_S and position < ELEVATOR_LIMIT_DEG

@@ -441,9 +441,11 @@ def _step_scenarios(study: _Study):
     study.begin("scenarios", "closed-loop scenarios, linear and nonlinear (Figs. 5-7)")
     objects = study.objects
     exact = [name for name, info in study.results["fdi"]["variants"].items() if info["exact_in_closed_loop"]]
+    runs = {}
     metrics, loop, checks, figures = evaluate(objects["plant"], objects["dk"].K, objects["filters"],
                                               objects["main_filter"], study.preset, study.limits,
-                                              study.out_dir, checked=exact, noise_model=objects["noise_model"])
+                                              study.out_dir, checked=exact, noise_model=objects["noise_model"],
+                                              keep_runs=runs)
     study.results.update(scenarios=metrics, closed_loop=loop, checks=[c.to_dict() for c in checks])
     statistics = metrics["fdi_statistics"]
     if statistics["filter_variant"] == objects["main_filter"] and "decision_logic" in statistics:
@@ -451,24 +453,20 @@ def _step_scenarios(study: _Study):
     study.figures.update(figures)
     failed = [c.name for c in checks if not c.passed]
     if "nonlinear_vs_linear" in failed:
-        _diagnose_nonlinear_deviation(study)
+        _diagnose_nonlinear_deviation(study, runs)
     study.done("scenarios", f"settling {metrics['doublet']['settling_time_s']:.2f} s; checks failed: "
                             f"{', '.join(failed) or 'none'}")
 
 
-def _diagnose_nonlinear_deviation(study: _Study):
+def _diagnose_nonlinear_deviation(study: _Study, runs: dict):
     """Why the nonlinear run departs from the linear one (``study.nonlinear_deviation``):
-    run only when the check fails, since it costs two more nonlinear runs."""
-    from robustfdi.sim.scenarios import scenarios_from_preset
-    from robustfdi.study.evaluation import loop_components, noise_std
+    run only when the check fails.  ``runs``: the check's loop, scenario and runs
+    (``evaluate(keep_runs=...)``), so only the half-amplitude pair is simulated anew."""
     from robustfdi.study.nonlinear_deviation import diagnose
 
-    objects = study.objects
-    plant = objects["plant"]
-    components = loop_components(plant, objects["dk"].K, objects["filters"][objects["main_filter"]])
-    scenario = scenarios_from_preset(study.preset["scenario"], noise_std(plant))["faults"]
-    diagnosis, path = diagnose(components, scenario, plant.trim_point,
-                               path=study.out_dir / "nonlinear_deviation.png")
+    diagnosis, path = diagnose(runs["components"], runs["scenario"], study.objects["plant"].trim_point,
+                               path=study.out_dir / "nonlinear_deviation.png", linear=runs["linear"],
+                               nonlinear=runs["nonlinear"])
     study.results["nonlinear_deviation"] = diagnosis.to_dict()
     study.figures["nonlinear_deviation"] = (path, "Why the nonlinear_vs_linear check fails: " + diagnosis.cause)
     study.progress(f"      nonlinear_vs_linear diagnosed: {diagnosis.cause}")
