@@ -2,7 +2,8 @@
 
 Every function takes plain arrays, draws on a private ``matplotlib.figure.Figure``
 rendered by the Agg canvas (no pyplot, no global backend switch, safe in a headless
-process) and returns the path it wrote.
+process), laid out with fixed margins (:data:`SINGLE_COLUMN_MARGINS`), and returns the
+path it wrote.
 """
 
 from __future__ import annotations
@@ -16,10 +17,28 @@ from matplotlib.figure import Figure
 _DPI = 110
 
 
-def new_figure(rows: int = 1, cols: int = 1, *, height: float = 3.6, width: float = 7.0):
-    figure = Figure(figsize=(width, height * rows), dpi=_DPI, layout="constrained")
+#: Fixed margins (inches: left, right, bottom, top, between rows) of the study's one-column
+#: figures: they leave room for a 6-character tick label and an axis label on the left,
+#: the x label below and, between rows, an x label and a title.  Constrained layout finds such
+#: margins by drawing every figure once more, about half of its cost.
+SINGLE_COLUMN_MARGINS = (1.0, 0.2, 0.55, 0.4, 0.85)
+
+
+def new_figure(rows: int = 1, cols: int = 1, *, height: float = 3.6, width: float = 7.0, margins=None,
+               suptitle: bool = False):
+    """A ``rows`` x ``cols`` figure (``height`` inches per row).  ``margins`` (inches, as
+    :data:`SINGLE_COLUMN_MARGINS`) fixes the subplot positions; None: constrained layout.
+    ``suptitle``: leave 0.3 in more above for a figure title."""
+    figure = Figure(figsize=(width, height * rows), dpi=_DPI, layout=None if margins else "constrained")
     FigureCanvasAgg(figure)
     axes = figure.subplots(rows, cols, squeeze=False)
+    if margins:
+        left, right, bottom, top, between = margins
+        total = height * rows
+        top += 0.3 if suptitle else 0.0
+        panel = (total - bottom - top - between * (rows - 1)) / rows
+        figure.subplots_adjust(left=left / width, right=1.0 - right / width, bottom=bottom / total,
+                               top=1.0 - top / total, hspace=between / panel)
     return figure, axes
 
 
@@ -32,7 +51,7 @@ def save_figure(figure: Figure, path: Path) -> Path:
 
 def plot_weights(w, magnitudes: dict[str, tuple[np.ndarray, str]], path) -> Path:
     """Fig. 3: weight magnitudes vs frequency; ``magnitudes[label] = (|W(jw)|, linestyle)``."""
-    figure, axes = new_figure()
+    figure, axes = new_figure(margins=SINGLE_COLUMN_MARGINS)
     ax = axes[0, 0]
     for label, (magnitude, style) in magnitudes.items():
         ax.loglog(w, magnitude, style, label=label)
@@ -46,7 +65,7 @@ def plot_weights(w, magnitudes: dict[str, tuple[np.ndarray, str]], path) -> Path
 
 def plot_mu_panels(panels: list[tuple[str, np.ndarray, dict[str, tuple[np.ndarray, np.ndarray]]]], path) -> Path:
     """Fig. 4: one panel per controller; ``curves[label] = (upper, lower)`` vs ``w`` (lower may be None)."""
-    figure, axes = new_figure(len(panels), 1, height=3.2)
+    figure, axes = new_figure(len(panels), 1, height=3.2, margins=SINGLE_COLUMN_MARGINS)
     for ax, (title, w, curves) in zip(axes[:, 0], panels):
         for label, (upper, lower) in curves.items():
             (line,) = ax.semilogx(w, upper, label=f"{label} (upper)")
@@ -63,7 +82,7 @@ def plot_mu_panels(panels: list[tuple[str, np.ndarray, dict[str, tuple[np.ndarra
 
 def plot_dk_iterations(curves: list[tuple[str, np.ndarray, np.ndarray]], path) -> Path:
     """Robust-performance mu upper bound vs frequency, one curve ``(label, w, mu)`` per D-K iteration."""
-    figure, axes = new_figure()
+    figure, axes = new_figure(margins=SINGLE_COLUMN_MARGINS)
     ax = axes[0, 0]
     for label, w, mu in curves:
         ax.semilogx(w, mu, label=label)
@@ -83,7 +102,7 @@ def plot_time_histories(t, panels: list[tuple[str, str, list[tuple[np.ndarray, s
     ``style`` is a matplotlib format string ("k--") or a dict of line properties
     (e.g. ``{"color": "0.75", "linewidth": 0.5}`` for a faint background trace).
     """
-    figure, axes = new_figure(len(panels), 1, height=2.6)
+    figure, axes = new_figure(len(panels), 1, height=2.6, margins=SINGLE_COLUMN_MARGINS, suptitle=True)
     for ax, (ylabel, panel_title, traces) in zip(axes[:, 0], panels):
         for y, style, label in traces:
             if isinstance(style, dict):

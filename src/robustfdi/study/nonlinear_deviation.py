@@ -202,7 +202,7 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
 def _figure(linear, nonlinear, linear_small, nonlinear_small, states, altitude, trim_point, worst, diagnosis, path):
     t = linear.t
     s = diagnosis.scale
-    figure, axes = figs.new_figure(4, 1, height=2.6)
+    figure, axes = figs.new_figure(4, 1, height=2.6, margins=figs.SINGLE_COLUMN_MARGINS)
     ax = axes[0, 0]
     ax.plot(t, linear[worst], label=f"{worst}, linear")
     ax.plot(t, nonlinear[worst], "--", label=f"{worst}, nonlinear F-16")
