@@ -81,6 +81,30 @@ def test_limits_reported_idle_really_are_idle(loop, diagnosed, monkeypatch):
         np.testing.assert_allclose(free[signal], limited[signal], rtol=0, atol=1e-9)
 
 
+def test_runs_handed_in_give_the_same_diagnosis(loop, diagnosed):
+    # the study hands the check's full-amplitude runs to the diagnosis instead of having
+    # them simulated again: the record must be the one diagnose computes on its own
+    from robustfdi.sim.closed_loop import closed_loop, simulate_linear, simulate_nonlinear
+
+    plant, components = loop
+    scenario = _short()
+    system = closed_loop(components)
+    linear = simulate_linear(components, scenario, system)
+    nonlinear = simulate_nonlinear(components, scenario, plant.trim_point, hold_altitude=True)
+    reused, path = diagnose(components, scenario, plant.trim_point, scale=0.5, linear=linear, nonlinear=nonlinear,
+                            system=system)
+    assert path is None
+    assert reused.to_dict() == diagnosed[0].to_dict()
+    with pytest.raises(InputError, match="hold_altitude"):
+        diagnose(components, scenario, plant.trim_point, nonlinear=linear)
+    free = simulate_nonlinear(components, scenario, plant.trim_point, hold_altitude=False)
+    with pytest.raises(InputError, match="altitude free"):
+        diagnose(components, scenario, plant.trim_point, nonlinear=free)
+    shorter = paper_scenarios(t_final=6.0)["faults"]
+    with pytest.raises(InputError, match="samples"):
+        diagnose(components, scenario, plant.trim_point, linear=simulate_linear(components, shorter, system))
+
+
 def test_bad_input(loop):
     plant, components = loop
     with pytest.raises(InputError, match="scale"):

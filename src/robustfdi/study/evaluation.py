@@ -130,7 +130,7 @@ def evaluate(plant, controller, filters: dict, main: str, preset: dict, limits: 
     (default all; ``main`` always); ``noise_model`` (ResidualNoiseModel) adds each
     variant's closed-loop residual noise; ``preset`` supplies ``[scenario]`` and
     ``[fdi]``.  Figures are written into ``out_dir``.  ``keep_runs`` (a dict), if given,
-    receives the main loop's ``components``, the noise-free fault ``scenario`` and its
+    receives the main loop's ``components`` and its ``system``, the noise-free fault ``scenario`` and its
     ``linear`` and ``nonlinear`` runs (altitude held), for a diagnosis of the
     ``nonlinear_vs_linear`` check without simulating them again
     (:func:`robustfdi.study.nonlinear_deviation.diagnose`).
@@ -146,8 +146,8 @@ def evaluate(plant, controller, filters: dict, main: str, preset: dict, limits: 
     # the check measures the nonlinearity, not that modelling assumption (docs/VALIDATION.md)
     nonlinear = simulate_nonlinear(components, scenarios["faults"], plant.trim_point, hold_altitude=True)
     if keep_runs is not None:
-        keep_runs.update(components=components, scenario=scenarios["faults"], linear=runs["faults"],
-                         nonlinear=nonlinear)
+        keep_runs.update(components=components, system=system, scenario=scenarios["faults"],
+                         linear=runs["faults"], nonlinear=nonlinear)
     elevator_trim = plant.trim_point.elevator_deg
     residuals = components.residual_signals  # residual_<fault name>, in fault order
     fault_signal = dict(zip(residuals, ("f_elevator", "f_q")))
@@ -178,7 +178,7 @@ def evaluate(plant, controller, filters: dict, main: str, preset: dict, limits: 
     variants, variant_runs = {}, {}
     for name, detection in filters.items():
         loop = loop_components(plant, controller, detection)
-        variant_system = closed_loop(loop)
+        variant_system = system if name == main else closed_loop(loop)
         pilot_only = simulate_linear(loop, scenarios["doublet"], variant_system)
         faulty = variant_runs[name] = simulate_linear(loop, scenarios["faults"], variant_system)
         variants[name] = {"order": int(detection.residual_generator.nstates), "checked": name in checked,

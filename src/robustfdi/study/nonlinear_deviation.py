@@ -38,7 +38,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from robustfdi.errors import InputError
-from robustfdi.sim.closed_loop import simulate_linear, simulate_nonlinear
+from robustfdi.sim.closed_loop import closed_loop, simulate_linear, simulate_nonlinear
 from robustfdi.sim.scenarios import PiecewiseConstant
 from robustfdi.study import figures as figs
 from robustfdi.study.model_error import (ModelErrorDecomposition, decompose, elevator_fault_rejection,
@@ -111,8 +111,8 @@ def _relative(nonlinear, linear, signals) -> dict:
 
 
 def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_tol: float = 0.25,
-             superposition_rtol: float = 1e-3, path=None, linear=None,
-             nonlinear=None) -> tuple[NonlinearDeviation, object]:
+             superposition_rtol: float = 1e-3, path=None, linear=None, nonlinear=None,
+             system=None) -> tuple[NonlinearDeviation, object]:
     """Diagnose the nonlinear-vs-linear departure of ``scenario`` (noise free) for the loop
     ``components`` (``sim.LoopComponents``) at ``trim_point``.
 
@@ -120,7 +120,8 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
     already made (``sim.simulate_linear`` and ``sim.simulate_nonlinear`` with the
     altitude held, as the study's check runs them); the nonlinear one must carry its
     ``simulation`` (the states).  Given, they are used as they are, and only the
-    ``scale`` pair is simulated; None: both are simulated here.
+    ``scale`` pair is simulated; None: both are simulated here.  ``system``: the loop's
+    ``sim.closed_loop(components)`` if already built.
 
     ``scale`` in (0, 1): the amplitude factor of the second pair of runs.
     ``exponent_tol``: a signal's departure counts as second order when its exponent is
@@ -140,7 +141,8 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
     small = replace(scenario, command=_scaled(scenario.command, scale),
                     elevator_fault=_scaled(scenario.elevator_fault, scale),
                     q_sensor_fault=_scaled(scenario.q_sensor_fault, scale))
-    linear = simulate_linear(components, scenario) if linear is None else linear
+    system = closed_loop(components) if system is None else system
+    linear = simulate_linear(components, scenario, system) if linear is None else linear
     if nonlinear is None:
         nonlinear = simulate_nonlinear(components, scenario, trim_point, hold_altitude=True)
     _require_run("linear", linear, scenario)
@@ -151,7 +153,7 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
                          "simulation with the states), got "
                          + ("no simulation" if simulation is None else "a run with the altitude free"))
     states = np.asarray(simulation.states)
-    linear_small = simulate_linear(components, small)
+    linear_small = simulate_linear(components, small, system)
     nonlinear_small = simulate_nonlinear(components, small, trim_point, hold_altitude=True)
     full, reduced = _relative(nonlinear, linear, signals), _relative(nonlinear_small, linear_small, signals)
     exponent = {s: float(math.log(full[s] / reduced[s]) / math.log(1.0 / scale))

@@ -466,7 +466,7 @@ def _diagnose_nonlinear_deviation(study: _Study, runs: dict):
 
     diagnosis, path = diagnose(runs["components"], runs["scenario"], study.objects["plant"].trim_point,
                                path=study.out_dir / "nonlinear_deviation.png", linear=runs["linear"],
-                               nonlinear=runs["nonlinear"])
+                               nonlinear=runs["nonlinear"], system=runs["system"])
     study.results["nonlinear_deviation"] = diagnosis.to_dict()
     study.figures["nonlinear_deviation"] = (path, "Why the nonlinear_vs_linear check fails: " + diagnosis.cause)
     study.progress(f"      nonlinear_vs_linear diagnosed: {diagnosis.cause}")
