@@ -115,10 +115,12 @@ def profile_steps(preset: str, top: int = 6):
         pass
     profiler.disable()
     stats = pstats.Stats(profiler).stats
-    total = sum(t for (_, _, name), (_, _, t, _, _) in stats.items() if name == "run_study")
+    # cumulative CPU (the 4th entry); steps are the study driver's _step_* functions only
+    # (scipy's LSODA has a _step_impl too)
+    total = sum(ct for (_, _, name), (_, _, _, ct, _) in stats.items() if name == "run_study")
     print(f"\nCPU per step under cProfile (inflated by the profiler; run_study {total:.1f} s):")
-    steps = sorted(((ct, name) for (_, _, name), (_, _, _, ct, _) in stats.items()
-                    if name.startswith(STEP_PREFIX)), reverse=True)
+    steps = sorted(((ct, name) for (file, _, name), (_, _, _, ct, _) in stats.items()
+                    if name.startswith(STEP_PREFIX) and file.endswith("pitch_axis.py")), reverse=True)
     for seconds, name in steps:
         print(f"  {name[len(STEP_PREFIX):]:<12} {seconds:7.2f} s  {100 * seconds / total:5.1f} %")
     print(f"  heaviest functions (cumulative CPU, top {top} outside the study driver):")
