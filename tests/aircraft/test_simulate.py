@@ -9,6 +9,7 @@ from scipy.integrate import solve_ivp
 
 from robustfdi.aircraft import linearize, simulate, trim
 from robustfdi.aircraft.simulate import ELEVATOR_RATE_LIMIT_DEG_S
+from robustfdi.errors import InputError
 
 
 @pytest.fixture(scope="module")
@@ -250,3 +251,26 @@ def test_throttle_and_autothrottle_bad_input(stable_trim):
     low = trim(mach=0.4, altitude_ft=0.0, xcg=0.25)
     with pytest.raises(SimulationError, match=r"altitude left the engine tables .* \[-100, 50100\] ft at t="):
         simulate(low, 30.0, elevator=lambda t: low.elevator_deg + 1.0)  # a push-over at sea level
+
+
+def test_saturated_autothrottle_integral_tracks_back_with_its_time_constant():
+    """Back-calculation anti-windup (Astrom & Hagglund sec. 3.5): at the limit d(xi')/d(xi) = -1/T_t,
+    never 0 (a zero Jacobian column drove scipy BDF's finite-difference step to overflow: the 200-s
+    transition climb stopped at t = 134 s), and xi' = 0 where raw = limit + ki T_t e; unsaturated, xi' = e."""
+    from robustfdi.aircraft.autothrottle import Autothrottle
+
+    law = Autothrottle(kp=0.05, ki=0.01, tracking_time_s=2.5, vt_ref=600.0)
+    vt, trim_throttle = 500.0, 0.5          # e = 100 ft/s: raw = 0.5 + 5 + 0.01 xi, far above 1
+    for xi in (-50.0, 0.0, 80.0):
+        throttle, rate = law.throttle_and_rate(0.0, vt, xi, 450.0, trim_throttle)
+        step = 1e-3
+        slope = (law.throttle_and_rate(0.0, vt, xi + step, 450.0, trim_throttle)[1] - rate) / step
+        assert throttle == 1.0
+        assert slope == pytest.approx(-1.0 / 2.5, rel=1e-9)
+    # the tracking equilibrium: raw = 1 + ki T_t e
+    xi_star = (1.0 + 0.01 * 2.5 * 100.0 - trim_throttle - 0.05 * 100.0) / 0.01
+    assert law.throttle_and_rate(0.0, vt, xi_star, 450.0, trim_throttle)[1] == pytest.approx(0.0, abs=1e-9)
+    throttle, rate = law.throttle_and_rate(0.0, 598.0, 3.0, 450.0, trim_throttle)   # unsaturated
+    assert throttle == pytest.approx(0.5 + 0.05 * 2.0 + 0.01 * 3.0) and rate == pytest.approx(2.0)
+    with pytest.raises(InputError, match="tracking_time_s must be positive, got 0"):
+        Autothrottle(tracking_time_s=0.0)

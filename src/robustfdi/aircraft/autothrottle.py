@@ -1,9 +1,17 @@
 """Airspeed-hold autothrottle: a PI law from the true-airspeed error to the throttle command.
 
-    e = VT_ref(t) - VT,   throttle = clip(throttle_trim + kp e + ki xi, 0, 1),   xi' = e
+    e = VT_ref(t) - VT,   raw = throttle_trim + kp e + ki xi,   throttle = clip(raw, 0, 1),
+    xi' = e + (throttle - raw) / (ki T_t)
 
-with conditional integration as anti-windup (xi stops while the command is saturated
-and the error would drive it further into the limit).  The command goes through the
+with back-calculation (tracking) anti-windup: while the command is saturated the
+integral relaxes with time constant T_t towards the value that holds raw at the limit
+(Astrom & Hagglund 1995, *PID Controllers*, sec. 3.5; with ki = 0 the plain P law,
+xi' = e).  The tracking term matters numerically as well: conditional integration
+(xi' = 0 in saturation) makes xi a state no derivative depends on, an exactly zero
+Jacobian column, and scipy's BDF finite-difference Jacobian multiplies the step of such
+a column by 10 at every re-evaluation without bound until y + h overflows (the 200-s
+transition climb with the throttle at military power stopped with a non-finite state
+at t = 134 s that way).  The command goes through the
 engine's gearing and power lag (:mod:`robustfdi.aircraft.engine`, TGEAR and PDOT), so
 the loop is PI -> first-order lag (1 s for small power errors) -> thrust -> VT'.
 
@@ -31,18 +39,23 @@ class Autothrottle:
     """Airspeed hold for :func:`robustfdi.aircraft.simulate` (``autothrottle=Autothrottle()``).
 
     ``kp`` (throttle per ft/s) and ``ki`` (throttle per ft) are the PI gains;
+    ``tracking_time_s`` the anti-windup time constant T_t (s; default 2.5 = half the
+    integral time kp/ki, inside the range T_d < T_t < T_i Astrom & Hagglund recommend);
     ``vt_ref`` is the held speed: None holds the trim VT, a number (ft/s) a constant,
     a function of time t (s) a schedule.
     """
 
     kp: float = 0.05
     ki: float = 0.01
+    tracking_time_s: float = 2.5
     vt_ref: float | Callable[[float], float] | None = None
 
     def __post_init__(self):
         for name in ("kp", "ki"):
             if envelope.finite_float(f"autothrottle {name}", getattr(self, name)) < 0.0:
                 raise InputError(f"autothrottle {name} must be non-negative, got {getattr(self, name)}")
+        if not envelope.finite_float("autothrottle tracking_time_s", self.tracking_time_s) > 0.0:
+            raise InputError(f"autothrottle tracking_time_s must be positive, got {self.tracking_time_s}")
         if self.vt_ref is not None and not callable(self.vt_ref):
             envelope.check_speed(self.vt_ref)
 
@@ -59,9 +72,11 @@ class Autothrottle:
         raw = trim_throttle + self.kp * error + self.ki * integral
         low, high = THROTTLE_LIMITS
         throttle = min(max(raw, low), high)
-        winding_up = (raw > high and error > 0.0) or (raw < low and error < 0.0)
-        return throttle, 0.0 if winding_up else error
+        if self.ki == 0.0:
+            return throttle, error
+        return throttle, error + (throttle - raw) / (self.ki * self.tracking_time_s)
 
     def to_dict(self) -> dict:
         reference = None if self.vt_ref is None else ("function of t" if callable(self.vt_ref) else float(self.vt_ref))
-        return {"kp": float(self.kp), "ki": float(self.ki), "vt_ref": reference}
+        return {"kp": float(self.kp), "ki": float(self.ki), "tracking_time_s": float(self.tracking_time_s),
+                "vt_ref": reference}
