@@ -7,7 +7,8 @@ import pytest
 
 from robustfdi.aircraft import atmosphere, simulate, trim
 from robustfdi.study.schedule import design_schedule
-from robustfdi.study.schedule_flight import Manoeuvre, ScheduledController, fly_transition, noise_thresholds
+from robustfdi.study.schedule_decision import calibrate_schedule
+from robustfdi.study.schedule_flight import Manoeuvre, Pilot, ScheduledController, fly_transition, noise_thresholds
 
 
 @pytest.fixture(scope="module")
@@ -32,16 +33,21 @@ class _AirDataProbe:
         return self.elevator
 
 
-def test_controller_with_uses_air_data_gets_mach_and_altitude_of_the_state():
+def test_controller_with_uses_air_data_gets_mach_altitude_and_climb_rate_of_the_state():
     tp = trim(mach=0.5, altitude_ft=10000.0, xcg=0.25)
     probe = _AirDataProbe(tp.elevator_deg - 0.3)  # a pull-up: VT and altitude change
     run = simulate(tp, 5.0, controller=probe, dt=0.5)
-    seen = {round(t, 9): (m, h) for t, m, h in probe.seen}
-    for t, vt, h in zip(run.t, run.states[:, 0], run.altitude_ft):
-        mach, altitude = seen[round(t, 9)]
+    seen = {round(t, 9): (m, h, hdot) for t, m, h, hdot in probe.seen}
+    for t, (vt, alpha, theta), h in zip(run.t, run.states[:, :3], run.altitude_ft):
+        mach, altitude, climb_rate = seen[round(t, 9)]
         assert altitude == pytest.approx(h, rel=1e-12)
         assert mach == pytest.approx(atmosphere.mach(vt, h), rel=1e-12)
+        assert climb_rate == pytest.approx(vt * np.sin(theta - alpha), rel=1e-12, abs=1e-12)
     assert run.altitude_ft[-1] - run.altitude_ft[0] > 10.0
+    # the sampled climb rate is the altitude's slope (central differences on the 0.5-s samples)
+    rates = np.array([seen[round(t, 9)][2] for t in run.t])
+    slope = np.gradient(run.altitude_ft, run.t)
+    np.testing.assert_allclose(slope[1:-1], rates[1:-1], atol=0.02 * np.abs(rates).max())
 
 
 def test_fast_evaluation_equals_schedule_at(schedule):
@@ -86,7 +92,7 @@ def test_noise_thresholds_match_a_monte_carlo_of_the_sampled_filter(schedule):
 def test_short_transition_crosses_a_cell_boundary_detects_and_isolates_both_faults(schedule):
     manoeuvre = Manoeuvre("short_climb", 0.45, 9700.0, 22.0, climb=((1.0, 4.0, 1.0),), doublets=((4.5, 1.0, 2.0),),
                           vt_ramp=(1.0, 20.0, 540.0), q_fault=(7.0, 3.0, 0.2), elevator_fault=(15.0, 19.0, 1.0))
-    record = fly_transition(schedule, manoeuvre, seed=7)
+    record = fly_transition(schedule, manoeuvre, seed=7, cusum_calibration=calibrate_schedule(schedule))
     s = record.summary
     assert s["cells_visited"] >= 2
     assert s["altitude_range_ft"][0] < 10000.0 < s["altitude_range_ft"][1]
@@ -99,3 +105,29 @@ def test_short_transition_crosses_a_cell_boundary_detects_and_isolates_both_faul
     t = np.asarray(record.signals["t"])
     alarms = np.asarray(record.signals["alarms"]).any(axis=0)
     assert not alarms[t < 7.0].any()  # nothing before the first fault
+    # the scheduled CUSUM (0.01 false alarms per hour on the noise): the same targets
+    sequential = s["sequential"]
+    assert sequential["false_alarms"] == 0 and max(sequential["max_fault_free_ratio"]) < 1.0
+    for name in ("elevator", "q_sensor"):
+        assert sequential["faults"][name]["isolated"], sequential["faults"]
+
+
+def test_pilot_commands_the_flight_path_it_is_given():
+    """Level hold before start_s; then gamma_c = asin((h_target - h) / (tau VT)) within the band,
+    q_c = gain (gamma_c - gamma) within +-q_limit (closed-form values)."""
+    import math
+
+    pilot = Pilot(10000.0, start_s=5.0, max_climb_deg=10.0, max_descent_deg=4.0, gain_per_s=0.3,
+                  altitude_time_constant_s=20.0, q_limit_deg_s=1.5)
+    vt = 0.5 * atmosphere.speed_of_sound(9900.0)
+    level_climb = vt * math.sin(math.radians(2.0))          # flying at gamma = 2 deg
+    assert pilot.pitch_rate(1.0, (0.5, 9900.0, level_climb)) == pytest.approx(-0.3 * 2.0, rel=1e-9)
+    wanted = math.degrees(math.asin(100.0 / 20.0 / vt))
+    assert pilot.pitch_rate(6.0, (0.5, 9900.0, level_climb)) == pytest.approx(0.3 * (wanted - 2.0), rel=1e-9)
+    assert pilot.pitch_rate(6.0, (0.5, 0.0, 0.0)) == pytest.approx(1.5)               # far below: limited
+    high = 0.5 * atmosphere.speed_of_sound(30000.0)        # far above, descending at the band's -4 deg
+    assert pilot.pitch_rate(6.0, (0.5, 30000.0, -high * math.sin(math.radians(4.0)))) == pytest.approx(0.0, abs=1e-9)
+    manoeuvre = Manoeuvre("m", 0.5, 9900.0, 10.0, doublets=((2.0, 1.0, 2.0),), pilot=pilot)
+    assert manoeuvre.pitch_rate(2.5, (0.5, 9900.0, 0.0)) == pytest.approx(2.0)
+    with pytest.raises(Exception, match="needs the air data"):
+        manoeuvre.pitch_rate(2.5)

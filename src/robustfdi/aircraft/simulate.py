@@ -14,9 +14,11 @@ an absolute command ``elevator(t)`` (deg) or by a ``controller`` object with
 
 where ``y = [alpha_deg, q_deg_s, an_g]`` are the absolute airframe outputs.  A
 controller with the attribute ``uses_air_data = True`` (e.g. a gain-scheduled one)
-gets a fourth argument ``air = (mach, altitude_ft)``, the air data of the current
-state (VT and altitude through :mod:`robustfdi.aircraft.atmosphere`):
-``derivative(t, xc, y, air)`` and ``command(t, xc, y, air)``.
+gets a fourth argument ``air = (mach, altitude_ft, climb_rate_ft_s)``, the air data of
+the current state (Mach from VT and altitude through :mod:`robustfdi.aircraft.atmosphere`;
+the vertical speed h' = VT sin(theta - alpha), also with ``hold_altitude``, where it is the
+flight path's, not the held altitude's): ``derivative(t, xc, y, air)`` and
+``command(t, xc, y, air)``.  The air data are exact (no sensor model or noise).
 With ``actuator=True`` the command passes the elevator actuator of the paper,
 25/(s+25), with the command limited to +-25 deg and the rate to 60 deg/s (so
 the deflection stays within +-25 deg); ``elevator_fault(t)`` (deg) is added at
@@ -215,12 +217,12 @@ def simulate(
 
     wants_air_data = controller is not None and bool(getattr(controller, "uses_air_data", False))
 
-    def controller_args(t, xc, y, vt, altitude):
-        return (t, xc, y, (atmosphere.mach(vt, altitude), altitude)) if wants_air_data else (t, xc, y)
+    def controller_args(t, xc, y, air):
+        return (t, xc, y, air) if wants_air_data else (t, xc, y)
 
-    def command(t, xc, y, vt, altitude):
+    def command(t, xc, y, air):
         if controller is not None:
-            return float(controller.command(*controller_args(t, xc, y, vt, altitude)))
+            return float(controller.command(*controller_args(t, xc, y, air)))
         return float(elevator(t)) if elevator is not None else tp.elevator_deg
 
     def evaluate(t, z):
@@ -244,17 +246,19 @@ def simulate(
                                         altitude, tp.xcg, w_gust)
             return derivs, np.array([_RAD_TO_DEG * alpha, _RAD_TO_DEG * q, derivs[5]])
 
-        extra = [] if hold_altitude else [altitude_rate(vt, alpha, theta)]
+        climb_rate = altitude_rate(vt, alpha, theta)
+        air = (atmosphere.mach(vt, altitude), altitude, climb_rate) if wants_air_data else None
+        extra = [] if hold_altitude else [climb_rate]
         if actuator:
             surface = z[i_actuator] + fault
             derivs, y = airframe(surface)
-            cmd = command(t, xc, y, vt, altitude)
+            cmd = command(t, xc, y, air)
             extra.append(_rate_limited_actuator(cmd, z[i_actuator]))
         else:
-            cmd = command(t, xc, airframe(tp.elevator_deg + fault)[1], vt, altitude)
+            cmd = command(t, xc, airframe(tp.elevator_deg + fault)[1], air)
             for _ in range(max_loop_iter):
                 derivs, y = airframe(cmd + fault)
-                new_cmd = command(t, xc, y, vt, altitude)
+                new_cmd = command(t, xc, y, air)
                 converged = abs(new_cmd - cmd) <= loop_tol * max(1.0, abs(cmd))
                 cmd = new_cmd
                 if converged:
@@ -265,7 +269,7 @@ def simulate(
             derivs, y = airframe(surface)
         if integral_rate is not None:
             extra.append(integral_rate)
-        dxc = controller.derivative(*controller_args(t, xc, y, vt, altitude)) if controller is not None else ()
+        dxc = controller.derivative(*controller_args(t, xc, y, air)) if controller is not None else ()
         dz = np.concatenate((derivs[:5], extra, np.asarray(dxc, dtype=float).ravel()))
         return dz, surface, cmd, y, w_gust, altitude, throttle_now
 

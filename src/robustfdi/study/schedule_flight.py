@@ -9,11 +9,23 @@ pieces (the same formulas as :meth:`Schedule.at`, without building StateSpace ob
     x_K' = A_K(p) x_K + B_K(p) [r; y_meas - y_trim(p)],   elevator = elevator_trim(p) + C_K(p) x_K
     x_F' = A_F(p) x_F + B_F(p) [u; y_meas - y_trim(p)],   residual = C_F(p) x_F + D_F(p) [u; y_meas - y_trim(p)]
 
-with u = C_K(p) x_K the elevator command deviation.  Both states are observer states
+with u = C_K(p) x_K the elevator command deviation.  The operating point (y_trim,
+elevator_trim) is scheduled on the flight-path angle too, gamma = asin(h'/VT) from the
+air data (:mod:`robustfdi.study.schedule_trim`: each design point's trim at the current
+gamma, blended with the cell's weights): measured from the level trim, a steady climb
+looked to the filter like a persistent input and biased the q residual (notes/transit.md).
+Both states are observer states
 in the physical coordinates common to every design point (Stilwell & Rugh 1999), so
 no re-initialization is needed when p moves.  The flight computer also holds the
 an-sensor model S_an of the preset (eq. 40; S_alpha = S_q = 1), the seeded sensor noise
 (W_n per sample, eqs. 47-49, linear between samples) and the q-sensor fault.
+
+The pilot (:class:`Pilot`, optional in a :class:`Manoeuvre`) flies the path with the
+pitch-rate command: a vertical speed proportional to the altitude error, limited to a
+flight-path band, and a pitch rate proportional to the flight-path error.  Without it
+the commanded path is open loop, and the pitch-rate loop (no integral action) lets
+theta creep: on the 200-s climb of the first release gamma grew from 12 to 35 deg
+with zero command, the throttle reached military power at 130 s and the speed fell.
 
 Decision logic (scheduled): each residual is post-filtered z' = (r - z)/tau; an alarm
 is raised on residual i when |z_i| > h_i(p) for ``persistence_s`` seconds, with
@@ -26,6 +38,7 @@ at the first alarm of a fault window.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import control as ct
@@ -34,12 +47,54 @@ import scipy.linalg as la
 
 from robustfdi.errors import InputError
 
-__all__ = ["FlightRecord", "Manoeuvre", "fly_transition", "ScheduledController", "accelerating_climb", "descending_deceleration", "noise_thresholds"]
+__all__ = ["FlightRecord", "Manoeuvre", "Pilot", "fly_transition", "ScheduledController", "accelerating_climb", "descending_deceleration", "noise_thresholds"]
 
 _NOISE_STD = (0.1, 0.1, 0.01)  # W_n: alpha deg, q deg/s, an g (eqs. 47-49)
 _CTRL = ("A", "B1", "B2", "C2", "D21", "F_w", "F_u", "L_y")
 _FILT = ("A", "B", "C", "D_p", "gain", "T")
 _TRIM_Y = ("y_alpha_deg", "y_q_deg_s", "y_an_g")
+
+
+@dataclass(frozen=True)
+class Pilot:
+    """Flight-path pilot: from ``start_s`` on it flies to ``altitude_ft``, before that it holds level.
+
+    Vertical speed wanted h'_c = (altitude_ft - h) / ``altitude_time_constant_s``, as a
+    flight-path angle gamma_c = asin(h'_c / VT) limited to [-``max_descent_deg``,
+    ``max_climb_deg``]; pitch-rate command q_c = ``gain_per_s`` (gamma_c - gamma), limited
+    to +-``q_limit_deg_s``.  gamma comes from the air data (asin(h'/VT)).  The default
+    gain, 0.3 1/s, keeps the path loop well below the pitch-rate loop and the flight path's
+    lag behind theta (T_theta2 of 1-3 s over the envelope); the altitude time constant,
+    20 s, is slower again than the path loop (1/0.3 = 3.3 s).
+    """
+
+    altitude_ft: float
+    start_s: float = 5.0
+    max_climb_deg: float = 12.0
+    max_descent_deg: float = 5.0
+    gain_per_s: float = 0.3
+    altitude_time_constant_s: float = 20.0
+    q_limit_deg_s: float = 1.5
+
+    def pitch_rate(self, t: float, air) -> float:
+        from robustfdi.study.schedule_trim import flight_path_deg
+
+        mach, altitude, climb_rate = air
+        gamma = flight_path_deg(mach, altitude, climb_rate)
+        if t < self.start_s:
+            wanted = 0.0
+        else:
+            from robustfdi.aircraft import atmosphere
+
+            vt = mach * atmosphere.speed_of_sound(altitude)
+            ratio = (self.altitude_ft - altitude) / self.altitude_time_constant_s / vt
+            wanted = math.degrees(math.asin(min(max(ratio, -1.0), 1.0)))
+            wanted = min(max(wanted, -self.max_descent_deg), self.max_climb_deg)
+        q = self.gain_per_s * (wanted - gamma)
+        return min(max(q, -self.q_limit_deg_s), self.q_limit_deg_s)
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
 
 
 @dataclass(frozen=True)
@@ -50,7 +105,8 @@ class Manoeuvre:
     path; ``doublets``: ((t_start, half_width_s, q_deg_s), ...) pitch-rate doublets on top;
     ``vt_ramp``: (t_start, t_end, vt_end_ft_s), the autothrottle's reference ramps
     linearly from the trim speed; ``elevator_fault``: (t_on, t_off, deg) at the actuator
-    output; ``q_fault``: (t_on, half_width_s, deg_s), a doublet on the q measurement.
+    output; ``q_fault``: (t_on, half_width_s, deg_s), a doublet on the q measurement;
+    ``pilot``: a :class:`Pilot` whose command adds to the segments and doublets.
     """
 
     name: str
@@ -62,9 +118,16 @@ class Manoeuvre:
     vt_ramp: tuple | None = None
     elevator_fault: tuple | None = (20.0, 30.0, 1.0)
     q_fault: tuple | None = (40.0, 3.0, 0.2)
+    pilot: Pilot | None = None
 
-    def pitch_rate(self, t: float) -> float:
+    def pitch_rate(self, t: float, air=None) -> float:
+        """The pitch-rate command (deg/s) at t; ``air`` = (Mach, altitude ft, climb rate ft/s)
+        is needed with a pilot."""
         value = sum(q for t0, t1, q in self.climb if t0 <= t < t1)
+        if self.pilot is not None:
+            if air is None:
+                raise InputError("a manoeuvre with a pilot needs the air data (Mach, altitude, climb rate)")
+            value += self.pilot.pitch_rate(t, air)
         for t0, half, q in self.doublets:
             value += q if t0 <= t < t0 + half else (-q if t0 + half <= t < t0 + 2 * half else 0.0)
         return value
@@ -100,23 +163,33 @@ class Manoeuvre:
                 "climb": [list(c) for c in self.climb], "doublets": [list(d) for d in self.doublets],
                 "vt_ramp": None if self.vt_ramp is None else list(self.vt_ramp),
                 "elevator_fault": None if self.elevator_fault is None else list(self.elevator_fault),
-                "q_fault": None if self.q_fault is None else list(self.q_fault)}
+                "q_fault": None if self.q_fault is None else list(self.q_fault),
+                "pilot": None if self.pilot is None else self.pilot.to_dict()}
 
 
 def accelerating_climb() -> Manoeuvre:
-    """From Mach 0.4 at sea level: an 8-deg pitch-up, airspeed ramp to 600 ft/s, level-off at 100 s.
-
-    (The issue's example, to Mach 0.7 at 20000 ft in 200 s, diverged at t = 134 s: see the notes.)"""
-    return Manoeuvre("accelerating_climb", 0.4, 0.0, 120.0, climb=((5.0, 13.0, 1.0), (100.0, 108.0, -1.0)),
-                     doublets=((25.0, 1.0, 2.0), (112.0, 1.0, 2.0)),
-                     vt_ramp=(5.0, 100.0, 600.0), elevator_fault=(40.0, 50.0, 1.0), q_fault=(70.0, 5.0, 0.2))
+    """Issue 10's example: Mach 0.4 at sea level to Mach 0.7 at 20000 ft, flown by the pilot
+    (climb at up to 12 deg) with the autothrottle's speed ramping to 726 ft/s (Mach 0.7 at
+    20000 ft) over 5-175 s; doublets at 30, 150 and 235 s; elevator fault 60-70 s, q-sensor
+    doublet 100-110 s."""
+    return Manoeuvre("accelerating_climb", 0.4, 0.0, 250.0, doublets=((30.0, 1.0, 2.0), (150.0, 1.0, 2.0),
+                                                                      (235.0, 1.0, 2.0)),
+                     vt_ramp=(5.0, 175.0, 726.0), elevator_fault=(60.0, 70.0, 1.0), q_fault=(100.0, 5.0, 0.2),
+                     pilot=Pilot(20000.0, max_climb_deg=12.0))
 
 
 def descending_deceleration() -> Manoeuvre:
-    """From Mach 0.6 at 10000 ft: an 8-deg pitch-down, airspeed ramp to 480 ft/s, level-off at 100 s."""
-    return Manoeuvre("descending_deceleration", 0.6, 10000.0, 120.0, climb=((5.0, 13.0, -1.0), (100.0, 108.0, 1.0)),
-                     doublets=((25.0, 1.0, 2.0), (112.0, 1.0, 2.0)),
-                     vt_ramp=(5.0, 100.0, 480.0), elevator_fault=(40.0, 50.0, 1.0), q_fault=(70.0, 5.0, 0.2))
+    """Back: Mach 0.7 at 20000 ft towards Mach 0.4 at 300 ft.  The engine sets the descent: at
+    idle the F-16 trims no steeper than about -6 deg below 15000 ft (-4 deg at Mach 0.4 near
+    sea level, :mod:`robustfdi.study.schedule_trim`), steeper it accelerates; so the pilot
+    descends at up to 5 deg and the speed ramps to 447 ft/s over 5-330 s (the throttle mostly
+    at idle).  Target 300 ft, not 0: the altitude capture's small undershoot must stay inside
+    the engine tables (they end at 0 ft, 100 ft of extrapolation allowed).  Doublets at 30,
+    200 and 420 s; elevator fault 60-70 s, q-sensor doublet 150-160 s."""
+    return Manoeuvre("descending_deceleration", 0.7, 20000.0, 440.0, doublets=((30.0, 1.0, 2.0), (200.0, 1.0, 2.0),
+                                                                             (420.0, 1.0, 2.0)),
+                     vt_ramp=(5.0, 330.0, 447.0), elevator_fault=(60.0, 70.0, 1.0), q_fault=(150.0, 5.0, 0.2),
+                     pilot=Pilot(300.0, max_descent_deg=5.0))
 
 
 def _an_sensor(preset) -> tuple:
@@ -125,16 +198,10 @@ def _an_sensor(preset) -> tuple:
     return tuple(np.asarray(m, dtype=float) for m in (s.A, s.B, s.C, s.D))
 
 
-def noise_thresholds(point: dict, *, time_constant: float, noise_std=_NOISE_STD, sample_time: float = 0.02) -> np.ndarray:
-    """Stationary std of each post-filtered residual z = r/(tau s + 1) under the sensor noise at a design point.
-
-    The noise is the seeded sample sequence (std ``noise_std`` every ``sample_time``),
-    linear in between: the filter + post-filter are discretized with the first-order
-    hold (``ct.c2d(..., 'foh')``, exact for that input) and the stationary covariance
-    solves the discrete Lyapunov equation.  The an noise passes S_an in the loop; here
-    it is taken unfiltered (S_an has unit DC gain and a bandwidth of 39 rad/s above the
-    post-filter's), which the flight's fault-free part checks.
-    """
+def sampled_noise_chain(point: dict, *, time_constant: float, sample_time: float = 0.02) -> ct.StateSpace:
+    """The design point's filter and post-filter z = r/(tau s + 1) from the three sensor-noise
+    inputs to z, discretized with the first-order hold (``ct.c2d(..., 'foh')``, exact for
+    noise samples every ``sample_time`` linear in between)."""
     f = {k: np.asarray(point["filter"][k], dtype=float) for k in _FILT}
     A, B, C, D_p, L, T = (f[k] for k in _FILT)
     m = T.shape[0]
@@ -145,7 +212,20 @@ def noise_thresholds(point: dict, *, time_constant: float, noise_std=_NOISE_STD,
     Az = np.block([[Ar, np.zeros((n, m))], [a * Cr, -a * np.eye(m)]])
     Bz = np.vstack([Br, a * Dr])
     Cz = np.hstack([np.zeros((m, n)), np.eye(m)])
-    d = ct.c2d(ct.ss(Az, Bz, Cz, np.zeros((m, Bz.shape[1]))), sample_time, method="foh")
+    return ct.c2d(ct.ss(Az, Bz, Cz, np.zeros((m, Bz.shape[1]))), sample_time, method="foh")
+
+
+def noise_thresholds(point: dict, *, time_constant: float, noise_std=_NOISE_STD, sample_time: float = 0.02) -> np.ndarray:
+    """Stationary std of each post-filtered residual z = r/(tau s + 1) under the sensor noise at a design point.
+
+    The noise is the seeded sample sequence (std ``noise_std`` every ``sample_time``),
+    linear in between: the filter + post-filter are discretized with the first-order
+    hold (:func:`sampled_noise_chain`, exact for that input) and the stationary covariance
+    solves the discrete Lyapunov equation.  The an noise passes S_an in the loop; here
+    it is taken unfiltered (S_an has unit DC gain and a bandwidth of 39 rad/s above the
+    post-filter's), which the flight's fault-free part checks.
+    """
+    d = sampled_noise_chain(point, time_constant=time_constant, sample_time=sample_time)
     Ad, Bd, Cd, Dd = (np.asarray(x, dtype=float) for x in (d.A, d.B, d.C, d.D))
     W = np.diag(np.asarray(noise_std, dtype=float) ** 2)
     P = la.solve_discrete_lyapunov(Ad, Bd @ W @ Bd.T)
@@ -172,6 +252,9 @@ class ScheduledController:
         self.x0 = np.zeros(self.n_k + self.n_f + self.n_s)
         self._pieces_cache = {}
         self._last = (None, None)
+        from robustfdi.study.schedule_trim import schedule_climb_trims
+
+        self.climb_trims = schedule_climb_trims(s)
         if self.noise is not None:
             self._noise_times = np.asarray(self.noise.sample_times, dtype=float)
             self._noise_samples = np.asarray(self.noise.samples, dtype=float)
@@ -196,23 +279,26 @@ class ScheduledController:
             vector = self._pieces_cache[(mach, altitude)] = np.concatenate([a.ravel() for a in arrays])
         return vector
 
-    def _design_pieces(self, mach, altitude):
-        """Bilinear blend of the design pieces at (mach, altitude) -> the matrices of the two observers."""
-        key = (mach, altitude)
+    def _design_pieces(self, mach, altitude, climb_rate=0.0):
+        """Bilinear blend of the design pieces at (mach, altitude) -> the matrices of the two
+        observers, with the operating point (y_trim, elevator_trim) at the flight-path angle of
+        ``climb_rate`` (ft/s; module docstring)."""
+        from robustfdi.study.schedule_trim import flight_path_deg, trim_offsets
+
+        key = (mach, altitude, climb_rate)
         if self._last[0] == key:
             return self._last[1]
         # the scheduling variables saturate at the grid's edges (the edge design is held);
         # fly_transition reports how far outside the flight went
         s = self.schedule
-        pieces = self._blend_at(min(max(mach, s.machs[0]), s.machs[-1]),
-                                min(max(altitude, s.altitudes_ft[0]), s.altitudes_ft[-1]))
+        clamped = (min(max(mach, s.machs[0]), s.machs[-1]), min(max(altitude, s.altitudes_ft[0]), s.altitudes_ft[-1]))
+        gamma = flight_path_deg(mach, altitude, climb_rate)
+        trims = sum(w * trim_offsets(self.climb_trims[(m, h)], gamma) for m, h, w in s.weights(*clamped))
+        pieces = self._blend_at(*clamped)[:-2] + (trims[:3], float(trims[3]))
         self._last = (key, pieces)
         return pieces
 
     def _blend_at(self, mach, altitude):
-        key = (mach, altitude)
-        if self._last[0] == key:
-            return self._last[1]
         cell = self.schedule.weights(mach, altitude)
         blend = sum(w * self._point_vector(m, h) for m, h, w in cell)
         arrays = [blend[part].reshape(shape) for part, shape in self._slices]
@@ -234,7 +320,7 @@ class ScheduledController:
             y_meas = y_meas + self._noise_at(t)
         dy = y_meas - y_trim
         u = float((C_K @ x_k)[0])
-        return u, np.concatenate(([self.manoeuvre.pitch_rate(t)], dy)), np.concatenate(([u], dy)), \
+        return u, np.concatenate(([self.manoeuvre.pitch_rate(t, air)], dy)), np.concatenate(([u], dy)), \
             As @ x_s + Bs[:, 0] * an_dev, pieces
 
     def start_at_equilibrium(self, y0, air) -> None:
@@ -316,9 +402,47 @@ def _alarms(t, ratio, persistence_s):
     return alarms
 
 
+def _fault_outcomes(t, events, windows: dict, detection_window_s: float, names) -> dict:
+    """Per fault: the first alarm event (sample, isolated residual index) raised within
+    [t_on, t_off + detection_window_s]: detected, delay and isolation."""
+    faults = {}
+    for name, (t_on, t_off) in windows.items():
+        hits = [(k, i) for k, i in events if t_on <= t[k] <= t_off + detection_window_s]
+        if not hits:
+            faults[name] = {"t_on": t_on, "t_off": t_off, "detected": False, "isolated": False}
+            continue
+        k, i = hits[0]
+        faults[name] = {"t_on": t_on, "t_off": t_off, "detected": True, "delay_s": float(t[k] - t_on),
+                        "isolated_as": names[i], "isolated": names[i] == name}
+    return faults
+
+
+def _sequential_decision(schedule, calibration: dict, t, z, clamped, windows, inside, detection_window_s, names):
+    """The scheduled CUSUM of :mod:`robustfdi.study.schedule_decision` on the post-filtered
+    residuals ``z`` (nt, m): sigma_i(p) and h_i(p) blended with the cell weights."""
+    from robustfdi.study.schedule_decision import restarting_alarms
+
+    def blended(key):
+        return np.array([sum(w * np.asarray(calibration[(mm, hh)][key]) for mm, hh, w in schedule.weights(*a))
+                         for a in clamped]).T
+
+    sigma, h = blended("sigma"), blended("thresholds")
+    drift = np.asarray(next(iter(calibration.values()))["drift_sigmas"])
+    events, ratio = restarting_alarms(z.T / sigma, drift, h, t[1] - t[0])
+    false_alarms = [float(t[k]) for k, _ in events if not inside[k]]
+    first = next(iter(calibration.values()))
+    return {"false_alarms": len(false_alarms), "first_false_alarm_s": false_alarms[0] if false_alarms else None,
+            "faults": _fault_outcomes(t, events, windows, detection_window_s, names),
+            "max_fault_free_ratio": [float(v) for v in ratio[:, ~inside].max(axis=1)] if (~inside).any() else None,
+            "drift_sigmas": drift.tolist(), "rate_per_hour": first["rate_per_hour"],
+            "threshold_range_sigma_s": [h.min(axis=1).tolist(), h.max(axis=1).tolist()],
+            "alarms": len(events)}, ratio
+
+
 def fly_transition(schedule, manoeuvre: Manoeuvre, *, seed: int = 0, noise: bool = True, time_constant: float = 1.0,
                    sigma_multiple=(15.0, 6.0), persistence_s: float = 0.2, detection_window_s: float = 10.0,
-                   dt: float = 0.02, max_step: float = 0.02, method: str = "BDF") -> FlightRecord:
+                   dt: float = 0.02, max_step: float = 0.02, method: str = "BDF",
+                   cusum_calibration: dict | None = None) -> FlightRecord:
     """Fly ``manoeuvre`` on the nonlinear F-16 (altitude a state, autothrottle) with the
     scheduled controller, filter and decision logic of ``schedule``.
 
@@ -333,8 +457,12 @@ def fly_transition(schedule, manoeuvre: Manoeuvre, *, seed: int = 0, noise: bool
     (only alarms raised after the onset count, not one still held from an earlier fault).
     A false alarm is any alarm sample outside [t_on, t_off + detection_window_s] of
     every fault.  ``max_step`` and ``method`` go to the integrator (BDF: the controller's
-observer has a pole near -2000 rad/s; rtol stays at simulate's 1e-6, a looser 1e-4
-moved the residuals by 12 % of a threshold).
+    observer has a pole near -2000 rad/s; rtol stays at simulate's 1e-6, a looser 1e-4
+    moved the residuals by 12 % of a threshold).  ``cusum_calibration``
+    ({(mach, altitude): :func:`robustfdi.study.schedule_decision.calibrate_point` record} for
+    every design point, made with the same ``dt`` and ``time_constant``) adds the scheduled
+    sequential decision: ``summary["sequential"]`` (false alarms, detection and isolation of
+    the restarting CUSUM, its fault-free peak g/h).
     """
     from robustfdi.aircraft import Autothrottle, simulate, trim
     from robustfdi.sim.scenarios import SensorNoise
@@ -345,14 +473,16 @@ moved the residuals by 12 % of a threshold).
     realized = SensorNoise(_NOISE_STD, dt, seed).realize(m.t_final) if noise else None
     controller = ScheduledController(schedule, m, realized)
     y0 = simulate(tp, dt, dt=dt).outputs[0]
-    controller.start_at_equilibrium(y0, (m.mach, m.altitude_ft))
+    controller.start_at_equilibrium(y0, (m.mach, m.altitude_ft, 0.0))
     run = simulate(tp, m.t_final, controller=controller, elevator_fault=m.elevator_fault_deg,
                    autothrottle=Autothrottle(vt_ref=m.vt_reference(tp.vt)), dt=dt, max_step=max_step, method=method)
     from robustfdi.aircraft import atmosphere
 
     t = run.t
     mach = np.array([atmosphere.mach(v, h) for v, h in zip(run.states[:, 0], run.altitude_ft)])
-    air = list(zip(mach, run.altitude_ft))
+    climb_rate = run.states[:, 0] * np.sin(run.states[:, 2] - run.states[:, 1])
+    gamma = np.degrees(run.states[:, 2] - run.states[:, 1])
+    air = list(zip(mach, run.altitude_ft, climb_rate))
     residuals = np.array([controller.residual(tk, xc, y, a) for tk, xc, y, a in
                           zip(t, run.controller_states, run.outputs, air)])
     point_std = {(mh[0], mh[1]): noise_thresholds(schedule.point(*mh), time_constant=time_constant,
@@ -373,27 +503,23 @@ moved the residuals by 12 % of a threshold).
         inside |= (t >= t_on) & (t <= t_off + detection_window_s)
     any_alarm = alarms.any(axis=1)
     false_alarm_times = t[any_alarm & ~inside]
-    faults = {}
-    onsets = any_alarm & ~np.concatenate(([False], any_alarm[:-1]))
-    for name, (t_on, t_off) in windows.items():
-        # the first alarm raised after the onset (an alarm still held from an earlier fault does not count)
-        hits = np.flatnonzero(onsets & (t >= t_on) & (t <= t_off + detection_window_s))
-        if hits.size == 0:
-            faults[name] = {"t_on": t_on, "t_off": t_off, "detected": False, "isolated": False}
-            continue
-        k = hits[0]
-        decided = names[int(np.argmax(ratio[k]))]
-        faults[name] = {"t_on": t_on, "t_off": t_off, "detected": True, "delay_s": float(t[k] - t_on),
-                        "isolated_as": decided, "isolated": decided == name}
+    onsets = np.flatnonzero(any_alarm & ~np.concatenate(([False], any_alarm[:-1])))
+    faults = _fault_outcomes(t, [(k, int(np.argmax(ratio[k]))) for k in onsets], windows, detection_window_s, names)
+    sequential, cusum_ratio = None, None
+    if cusum_calibration is not None:
+        sequential, cusum_ratio = _sequential_decision(schedule, cusum_calibration, t, z, clamped, windows, inside,
+                                          detection_window_s, names)
     u_cmd = run.elevator_command_deg
     rate = np.gradient(run.elevator_deg, t)
-    r_cmd = np.array([m.pitch_rate(tk) for tk in t])
+    r_cmd = np.array([m.pitch_rate(tk, a) for tk, a in zip(t, air)])
     ideal = _ideal_response(r_cmd, dt, schedule.data["preset"])
     cells = sorted({tuple((mm, hh) for mm, hh, _ in schedule.weights(*a)) for a in clamped})
     summary = {
         "mach_range": [float(mach.min()), float(mach.max())],
         "altitude_range_ft": [float(run.altitude_ft.min()), float(run.altitude_ft.max())],
         "final": {"mach": float(mach[-1]), "altitude_ft": float(run.altitude_ft[-1])},
+        "flight_path_range_deg": [float(gamma.min()), float(gamma.max())],
+        "throttle_range": [float(run.throttle.min()), float(run.throttle.max())],
         "cells_visited": len(cells),
         "outside_grid": {"mach": float(max(np.max(schedule.machs[0] - mach), np.max(mach - schedule.machs[-1]), 0.0)),
                          "altitude_ft": float(max(np.max(schedule.altitudes_ft[0] - run.altitude_ft),
@@ -409,6 +535,7 @@ moved the residuals by 12 % of a threshold).
         "first_false_alarm_s": None if false_alarm_times.size == 0 else float(false_alarm_times[0]),
         "max_fault_free_ratio": [float(v) for v in np.max(ratio[~inside], axis=0)] if (~inside).any() else None,
         "faults": faults,
+        "sequential": sequential,
         "decision": {"time_constant_s": time_constant, "sigma_multiple": multiples.tolist(),
                      "persistence_s": persistence_s, "detection_window_s": detection_window_s,
                      "threshold_range": [[float(v) for v in thresholds.min(axis=0)],
@@ -418,7 +545,9 @@ moved the residuals by 12 % of a threshold).
     signals = {"t": t, "mach": mach, "altitude_ft": run.altitude_ft, "vt": run.states[:, 0],
                "q_deg_s": run.outputs[:, 1], "q_command_deg_s": r_cmd, "q_ideal_deg_s": ideal, "alpha_deg": run.outputs[:, 0],
                "elevator_deg": run.elevator_deg, "elevator_command_deg": u_cmd, "elevator_rate_deg_s": rate,
-               "throttle": run.throttle, "residuals": residuals.T, "post_filtered": z.T, "thresholds": thresholds.T,
+               "throttle": run.throttle, "flight_path_deg": gamma, "residuals": residuals.T, "post_filtered": z.T, "thresholds": thresholds.T,
                "alarms": alarms.T, "residual_names": names}
+    if cusum_ratio is not None:
+        signals["cusum_ratio"] = cusum_ratio
     return FlightRecord(m.to_dict(), summary, {k: (v.tolist() if isinstance(v, np.ndarray) else v)
                                                for k, v in signals.items()})

@@ -23,14 +23,23 @@ __all__ = ["flight_line", "plot_flight", "write_flights"]
 
 def flight_line(name: str, summary: dict) -> str:
     """One line of a flight's summary: path, limits, alarms, detection and isolation."""
-    faults = ", ".join(f"{f}: {'detected' if v['detected'] else 'MISSED'}"
-                       + (f" after {v['delay_s']:.2f} s, isolated as {v['isolated_as']}" if v["detected"] else "")
-                       for f, v in summary["faults"].items())
+    def outcomes(faults):
+        return ", ".join(f"{f}: {'detected' if v['detected'] else 'MISSED'}"
+                         + (f" after {v['delay_s']:.2f} s, isolated as {v['isolated_as']}" if v["detected"] else "")
+                         for f, v in faults.items())
+
+    faults = outcomes(summary["faults"])
+    margin = "/".join(f"{v:.2f}" for v in summary["max_fault_free_ratio"] or ())
+    sequential = summary.get("sequential")
+    cusum = "" if sequential is None else (
+        f"; CUSUM: false alarms {sequential['false_alarms']}, fault-free peak g/h "
+        + "/".join(f"{v:.2f}" for v in sequential["max_fault_free_ratio"] or ()) + f", {outcomes(sequential['faults'])}")
     return (f"{name}: Mach {summary['mach_range'][0]:.3f}-{summary['mach_range'][1]:.3f}, "
             f"{summary['altitude_range_ft'][0]:.0f}-{summary['altitude_range_ft'][1]:.0f} ft, "
             f"{summary['cells_visited']} cells; |elevator| max {summary['max_abs_elevator_deg']:.2f} deg, "
             f"rate {summary['max_abs_elevator_rate_deg_s']:.1f} deg/s; q tracking rms "
-            f"{summary['q_tracking_rms_deg_s']:.3f} deg/s; false alarms {summary['false_alarms']}; {faults}")
+            f"{summary['q_tracking_rms_deg_s']:.3f} deg/s; sigma thresholds: false alarms {summary['false_alarms']}, "
+            f"fault-free peak |z|/h {margin}, {faults}{cusum}")
 
 
 def plot_flight(record, path, schedule=None) -> Path:
@@ -42,7 +51,8 @@ def plot_flight(record, path, schedule=None) -> Path:
 
     s = {k: np.asarray(v) for k, v in record.signals.items() if k != "residual_names"}
     t = s["t"]
-    fig, axes = plt.subplots(4, 1, figsize=(9, 12))
+    panels = 5 if "cusum_ratio" in s else 4
+    fig, axes = plt.subplots(panels, 1, figsize=(9, 3 * panels))
     ax = axes[0]
     ax.plot(t, s["q_command_deg_s"], "k:", label="q command")
     ax.plot(t, s["q_ideal_deg_s"], "k--", label="ideal model T_id")
@@ -81,21 +91,39 @@ def plot_flight(record, path, schedule=None) -> Path:
     ax.set_xlabel("t (s)")
     ax.set_title("post-filtered residuals / scheduled thresholds (bars: alarms; shaded: faults)")
     ax.legend(fontsize=8)
+    if panels == 5:
+        ax = axes[4]
+        for i, name in enumerate(record.signals["residual_names"]):
+            ax.plot(t, s["cusum_ratio"][i], label=f"{name}: g/h")
+        ax.axhline(1, color="r", ls="--")
+        for name, w in record.summary["faults"].items():
+            ax.axvspan(w["t_on"], w["t_off"], alpha=0.12, color="C0" if name == "elevator" else "C1")
+        ax.set_yscale("symlog", linthresh=1.0)
+        ax.set_xlabel("t (s)")
+        ax.set_title("scheduled CUSUM g / h(p) (restarts after each alarm; 0.01 false alarms per hour)")
+        ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return Path(path)
 
 
-def write_flights(schedule_dir, manoeuvres=None, *, seed: int = 0, progress=print, **options) -> dict:
+def write_flights(schedule_dir, manoeuvres=None, *, seed: int = 0, progress=print, sequential: bool = True,
+                  **options) -> dict:
     """Fly ``manoeuvres`` (default: accelerating climb and descending deceleration) with the
-    schedule in ``schedule_dir``; write the figures and ``flights.json`` there; return the summaries."""
+    schedule in ``schedule_dir``; write the figures and ``flights.json`` there; return the summaries.
+    With ``sequential`` the scheduled CUSUM (:mod:`robustfdi.study.schedule_decision`) is
+    calibrated at every design point first and decides on every flight too."""
     from robustfdi.study.schedule import load_schedule
+    from robustfdi.study.schedule_decision import calibrate_schedule
     from robustfdi.study.schedule_flight import accelerating_climb, descending_deceleration, fly_transition
 
     folder = Path(schedule_dir)
     schedule = load_schedule(folder)
     manoeuvres = manoeuvres or (accelerating_climb(), descending_deceleration())
+    if sequential and "cusum_calibration" not in options:
+        options["cusum_calibration"] = calibrate_schedule(schedule, time_constant=options.get("time_constant", 1.0),
+                                                          sample_time=options.get("dt", 0.02))
     summaries = {}
     for manoeuvre in manoeuvres:
         record = fly_transition(schedule, manoeuvre, seed=seed, **options)

@@ -20,7 +20,9 @@ the generalized plant with the preset's weights (eq. 11) and designs there
   each residual row of T is signed so that its own fault's static gain is positive
   (the design leaves the sign of a projection free);
 * the trim: elevator, alpha, theta, throttle and the airframe outputs at trim
-  (alpha, q, an) read from a one-sample nonlinear run, as ``sim.closed_loop`` does.
+  (alpha, q, an) read from a one-sample nonlinear run, as ``sim.closed_loop`` does; and
+  the same trim values over a grid of flight-path angles (``climb_trim``,
+  :mod:`robustfdi.study.schedule_trim`), the operating point in a climb or descent.
 
 The task (with the runner's ``common``) holds ``mach``, ``altitude_ft``, the validated ``preset`` and ``options``
 (``spectral_shift``, ``rs_design_target``, ``performance_scales``).  Records are JSON-safe, so a campaign runner can map the tasks
@@ -41,16 +43,6 @@ __all__ = ["design_point", "FILTER_VARIANT"]
 
 #: The filter variant scheduled: the paper's (designed on the 4-state airframe).
 FILTER_VARIANT = "four_state"
-
-
-def _trim_record(tp) -> dict:
-    from robustfdi.aircraft import simulate
-
-    outputs = np.asarray(simulate(tp, 0.01, dt=0.01).outputs)[0]
-    return {"vt": tp.vt, "mach": tp.mach, "altitude_ft": tp.altitude_ft, "elevator_deg": tp.elevator_deg,
-            "alpha_deg": float(np.degrees(tp.alpha_rad)), "theta_deg": float(np.degrees(tp.theta_rad)),
-            "throttle": tp.throttle, "power": tp.power, "y_alpha_deg": float(outputs[0]),
-            "y_q_deg_s": float(outputs[1]), "y_an_g": float(outputs[2])}
 
 
 def _filter_record(detection) -> dict:
@@ -86,6 +78,7 @@ def design_point(task: Mapping, common: Mapping | None = None) -> dict:
     from robustfdi.robust.norms import hinf_norm, lft_lower
     from robustfdi.study.envelope_point import design_filters
     from robustfdi.study.schedule_design import certify_controller, observer_form_controller
+    from robustfdi.study.schedule_trim import climb_trim_table, operating_point_record
 
     started = time.perf_counter()
     task = {**(common or {}), **task}
@@ -123,7 +116,9 @@ def design_point(task: Mapping, common: Mapping | None = None) -> dict:
             "gamma_optimal_shifted": optimum.gamma, "gamma_infeasible_shifted": optimum.gamma_infeasible,
             "suboptimality": settings["suboptimality"]}
     detection = design_filters(airframe, plant, preset["fdi"])[FILTER_VARIANT]
-    record = {"mach": float(task["mach"]), "altitude_ft": float(task["altitude_ft"]), "trim": _trim_record(tp),
+    record = {"mach": float(task["mach"]), "altitude_ft": float(task["altitude_ft"]), "trim": operating_point_record(tp),
+              "climb_trim": climb_trim_table(task["mach"], task["altitude_ft"], preset["trim"]["xcg"],
+                                             level_gamma_deg=preset["trim"]["gamma_deg"]),
               "hinf": hinf,
               "controller": pieces.to_dict(), "filter": _filter_record(detection),
               "seconds": round(time.perf_counter() - started, 3)}
