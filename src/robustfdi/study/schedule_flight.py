@@ -429,9 +429,11 @@ def _sequential_decision(schedule, calibration: dict, t, z, clamped, windows, in
     sigma, h = blended("sigma"), blended("thresholds")
     drift = np.asarray(next(iter(calibration.values()))["drift_sigmas"])
     events, ratio = restarting_alarms(z.T / sigma, drift, h, t[1] - t[0])
-    false_alarms = [float(t[k]) for k, _ in events if not inside[k]]
+    false_alarms = [(float(t[k]), i) for k, i in events if not inside[k]]
     first = next(iter(calibration.values()))
-    return {"false_alarms": len(false_alarms), "first_false_alarm_s": false_alarms[0] if false_alarms else None,
+    return {"false_alarms": len(false_alarms), "first_false_alarm_s": false_alarms[0][0] if false_alarms else None,
+            "false_alarms_by_residual": {name: sum(1 for _, i in false_alarms if i == j) for j, name in enumerate(names)},
+            "false_alarm_times_s": [tk for tk, _ in false_alarms[:20]],
             "faults": _fault_outcomes(t, events, windows, detection_window_s, names),
             "max_fault_free_ratio": [float(v) for v in ratio[:, ~inside].max(axis=1)] if (~inside).any() else None,
             "drift_sigmas": drift.tolist(), "rate_per_hour": first["rate_per_hour"],
