@@ -40,10 +40,19 @@ def test_results_json_schema(study):
     assert "residual_noise_closed_loop" in names
     assert all(c["passed"] for c in results["checks"] if c["name"] != "nonlinear_vs_linear")
     # with the D-K controller of mu 1.3594 the nonlinear run departs (0.68 of the q
-    # residual's linear peak): a failed check comes with its diagnosis (docs/VALIDATION.md)
+    # residual's linear peak): a failed check comes with its diagnosis, whose split by
+    # nonlinear term reproduces the departure the check measured (docs/notes/nlcheck.md)
     nonlinear = next(c for c in results["checks"] if c["name"] == "nonlinear_vs_linear")
     if not nonlinear["passed"]:
-        assert results["nonlinear_deviation"]["cause"].startswith("nonlinear flight dynamics")
+        diagnosis = results["nonlinear_deviation"]
+        assert diagnosis["cause"].startswith("nonlinear flight dynamics")
+        parts = diagnosis["decomposition"]
+        worst = max(diagnosis["relative_deviation"], key=diagnosis["relative_deviation"].get)
+        assert parts["observed_peak"][worst] / parts["linear_peak"][worst] == pytest.approx(nonlinear["value"],
+                                                                                              rel=1e-6)
+        assert max(parts["superposition_mismatch"].values()) < 1e-3
+    else:
+        assert "nonlinear_deviation" not in results   # the diagnosis runs only on failure
     for check in results["checks"]:
         assert set(check) >= {"name", "value", "limit", "passed", "unit", "description"}
         assert isinstance(check["passed"], bool) and isinstance(check["value"], float)
@@ -175,18 +184,21 @@ def test_fdi_statistics_on_the_noise_optimal_filter(study):
     on the statistic without the dead zone, which bounds the dead-zoned one under every Delta),
     exported in filter.json, and meeting issue 9's delay targets on the preset's seeded runs."""
     from robustfdi.fdi.decision import run_decision_record
+    from robustfdi.study.fdi_statistics import POST_FILTER_S
 
     _, out, _ = study
     stats = json.loads((out / "results.json").read_text())["scenarios"]["fdi_statistics"]
     assert "error" not in stats and stats["filter_variant"] == "noise_optimal"
     logic = stats["decision_logic"]
     assert "without the dead zone" in logic["calibration"]["peaks_of"]
-    assert logic["post_filter"]["time_constant"] == 0.3 and logic["adaptive_threshold"] is not None
+    assert logic["post_filter"]["time_constant"] == list(POST_FILTER_S) and logic["adaptive_threshold"] is not None
     assert json.loads((out / "filter.json").read_text())["decision"] == logic
     assert stats["false_alarms"] == 0
     for fault in stats["faults"]:
         assert fault["detection_rate"] == 1.0 and fault["isolation_rate"] == 1.0, fault
         assert fault["median_delay"] <= 1.0 and fault["max_delay"] <= 2.0, fault
+        # the statistic's mean path predicts the median (full size: within 0.02 s; 20 runs: sampling spread)
+        assert abs(stats["fluid_median_delays"][fault["name"]] - fault["median_delay"]) <= 0.1, fault
     r = np.zeros((2, 4001))
     r[0, 2000:] = 1.0                                    # a clean 1-deg elevator residual step at 20 s
     index, isolated = run_decision_record(logic, r, np.zeros(4001))

@@ -126,16 +126,24 @@ class DeltaBound:
 
     @classmethod
     def from_systems(cls, residual_map: ct.StateSpace, uncertainty_input: ct.StateSpace, dt: float,
-                     post_filter_pole: float, *, energy_margin: float = 1.02) -> "DeltaBound":
+                     post_filter_pole, *, energy_margin: float = 1.02) -> "DeltaBound":
         """``residual_map``: d -> raw residuals (``R_y S G``, before the post-filter);
         ``uncertainty_input``: u -> v (``W_r G_act``, SISO, continuous);
-        ``post_filter_pole``: the discrete post-filter's pole (gains by
-        :func:`sampled_lowpass_l2_norms`)."""
+        ``post_filter_pole``: the discrete post-filter's pole, one for all residuals or one
+        per residual (gains by :func:`sampled_lowpass_l2_norms`, row i with pole i)."""
         if not (np.isfinite(dt) and dt > 0):
             raise InputError(f"dt must be positive and finite, got {dt}")
         if not (np.isfinite(energy_margin) and energy_margin >= 1):
             raise InputError(f"energy_margin must be >= 1, got {energy_margin}")
-        gains = sampled_lowpass_l2_norms(residual_map, post_filter_pole, dt)
+        m = residual_map.noutputs
+        poles = np.broadcast_to(np.asarray(post_filter_pole, dtype=float), (m,)) if np.ndim(post_filter_pole) == 0 \
+            else np.asarray(post_filter_pole, dtype=float)
+        if poles.shape != (m,):
+            raise InputError(f"need one post-filter pole per residual ({m}) or one for all, got {post_filter_pole}")
+        gains = np.empty(m)
+        for pole in np.unique(poles):                      # one Gramian sweep per distinct pole
+            rows = np.flatnonzero(poles == pole)
+            gains[rows] = sampled_lowpass_l2_norms(residual_map[rows.tolist(), :], pole, dt)
         A, B, C, D = (np.asarray(M, dtype=float) for M in (uncertainty_input.A, uncertainty_input.B,
                                                           uncertainty_input.C, uncertainty_input.D))
         if B.shape[1] != 1 or C.shape[0] != 1:
@@ -162,11 +170,18 @@ class DeltaBound:
         n = self.phi.shape[0]
         # x_{k+1} = phi x_k + gamma u_k as n scalar transfer functions run by lfilter
         num, den = ss2tf(self.phi, self.gamma, np.eye(n), np.zeros((n, 1)))
-        states = np.stack([lfilter(num[i], den, u, axis=1) for i in range(n)], axis=2)   # (runs, nt, n)
-        s = np.concatenate([states, u[:, :, None]], axis=2).transpose(1, 0, 2)   # (nt, runs, n + 1)
-        increments = np.einsum("kri,ij,krj->rk", s, self.energy_form, s)
+        s = [lfilter(num[i], den, u, axis=1) for i in range(n)] + [u]          # x_1 .. x_n, u: (runs, nt) each
+        # s' Q s = sum_i s_i (Q_ii s_i + 2 sum_{j>i} Q_ij s_j), term by term on whole histories (no 3-operand einsum)
+        Q = self.energy_form
+        increments, weighted = np.zeros(u.shape), np.empty(u.shape)
+        for i in range(n + 1):
+            np.multiply(s[i], Q[i, i], out=weighted)
+            for j in range(i + 1, n + 1):
+                weighted += (2.0 * Q[i, j]) * s[j]
+            weighted *= s[i]
+            increments += weighted
         energy = np.zeros(u.shape)
-        energy[:, 1:] = np.cumsum(increments[:, :-1], axis=1)
+        np.cumsum(increments[:, :-1], axis=1, out=energy[:, 1:])
         return energy[0] if single else energy
 
     def bound(self, u) -> np.ndarray:
@@ -181,6 +196,7 @@ class DeltaBound:
 
     @classmethod
     def from_dict(cls, record: dict) -> "DeltaBound":
-        return cls(tuple(record["gains"]), float(record["dt"]), np.asarray(record["phi"], dtype=float),
-                   np.asarray(record["gamma"], dtype=float), np.asarray(record["energy_form"], dtype=float),
-                   float(record["energy_margin"]))
+        phi = np.atleast_2d(np.asarray(record["phi"], dtype=float))      # a .mat 1 x 1 matrix reads as a number
+        return cls(tuple(np.atleast_1d(record["gains"]).tolist()), float(record["dt"]), phi,
+                   np.reshape(np.asarray(record["gamma"], dtype=float), (phi.shape[0], 1)),
+                   np.atleast_2d(np.asarray(record["energy_form"], dtype=float)), float(record["energy_margin"]))
