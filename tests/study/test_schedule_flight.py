@@ -134,3 +134,23 @@ def test_pilot_commands_the_flight_path_it_is_given():
     assert manoeuvre.pitch_rate(2.5, (0.5, 9900.0, 0.0)) == pytest.approx(2.0)
     with pytest.raises(Exception, match="needs the air data"):
         manoeuvre.pitch_rate(2.5)
+
+
+def test_flights_report_tabulates_each_decision_and_fault():
+    from robustfdi.study.schedule_flight_figures import flights_report
+
+    fault = {"t_on": 1.0, "t_off": 2.0, "detected": True, "delay_s": 0.5, "isolated_as": "elevator", "isolated": True}
+    missed = {"t_on": 3.0, "t_off": 4.0, "detected": False, "isolated": False}
+    summary = {"manoeuvre": {"mach": 0.4, "altitude_ft": 0.0}, "final": {"mach": 0.7, "altitude_ft": 19976.0},
+               "cells_visited": 8, "flight_path_range_deg": [-0.2, 13.4], "throttle_range": [0.11, 0.75],
+               "max_abs_elevator_deg": 1.77, "max_abs_elevator_rate_deg_s": 25.0, "q_tracking_rms_deg_s": 0.193,
+               "q_tracking_max_deg_s": 1.49, "false_alarms": 0, "max_fault_free_ratio": [0.24, 0.17],
+               "faults": {"elevator": fault, "q_sensor": missed}, "seed": 0, "noise": True,
+               "sequential": {"false_alarms": 2, "max_fault_free_ratio": [1.18, 0.19],
+                              "faults": {"elevator": fault, "q_sensor": {**fault, "isolated": False}}}}
+    text = flights_report({"climb": summary})
+    assert "Mach 0.400, 0 ft → Mach 0.700, 19976 ft" in text
+    assert "| σ-threshold: false alarms; fault-free peak \\|z\\|/h | 0; 0.24 / 0.17 |" in text
+    assert "| σ-threshold: q_sensor | missed |" in text
+    assert "| CUSUM (0.01/h): false alarms; fault-free peak g/h | 2; 1.18 / 0.19 |" in text
+    assert "| CUSUM: q_sensor | 0.50 s, isolated as elevator |" in text

@@ -3,7 +3,8 @@
 :func:`write_flights` flies the manoeuvres with a schedule folder's design and writes
 ``flight_<name>.png`` (tracking; elevator and its rate against the actuator limits;
 Mach/altitude path over the design grid; post-filtered residuals with their scheduled
-thresholds and the alarms) and ``flights.json`` (every flight's summary) into it::
+thresholds and the alarms; the scheduled CUSUM), ``flights.json`` (every flight's summary)
+and ``flights.md`` (the report section, :func:`flights_report`) into it::
 
     python -m robustfdi.study.schedule_flight_figures DIR      # the two default transitions
     robustfdi schedule --out DIR ... --flights                 # the same after the design
@@ -18,7 +19,7 @@ import numpy as np
 
 from robustfdi.study.report import write_json
 
-__all__ = ["flight_line", "plot_flight", "write_flights"]
+__all__ = ["flight_line", "flights_report", "plot_flight", "write_flights"]
 
 
 def flight_line(name: str, summary: dict) -> str:
@@ -40,6 +41,41 @@ def flight_line(name: str, summary: dict) -> str:
             f"rate {summary['max_abs_elevator_rate_deg_s']:.1f} deg/s; q tracking rms "
             f"{summary['q_tracking_rms_deg_s']:.3f} deg/s; sigma thresholds: false alarms {summary['false_alarms']}, "
             f"fault-free peak |z|/h {margin}, {faults}{cusum}")
+
+
+def _outcome(fault: dict) -> str:
+    if not fault["detected"]:
+        return "missed"
+    return f"{fault['delay_s']:.2f} s, {'isolated' if fault['isolated'] else 'isolated as ' + fault['isolated_as']}"
+
+
+def flights_report(summaries: dict) -> str:
+    """The report section (markdown) of the flights: one column per flight, the path, the
+    limits, tracking, and per decision logic the false alarms, the fault-free margin
+    (peak statistic / threshold) and each fault's detection delay and isolation."""
+    names = list(summaries)
+    rows = [("start → end", lambda s: f"Mach {s['manoeuvre']['mach']:.3f}, {s['manoeuvre']['altitude_ft']:.0f} ft → "
+                                      f"Mach {s['final']['mach']:.3f}, {s['final']['altitude_ft']:.0f} ft"),
+            ("design cells visited", lambda s: str(s["cells_visited"])),
+            ("flight path (deg); throttle", lambda s: "{:.1f} … {:.1f}; {:.2f} … {:.2f}".format(
+                *s["flight_path_range_deg"], *s["throttle_range"])),
+            ("max \\|elevator\\| / max \\|rate\\| (limits 25 deg, 60 deg/s)",
+             lambda s: f"{s['max_abs_elevator_deg']:.2f} deg / {s['max_abs_elevator_rate_deg_s']:.1f} deg/s"),
+            ("q − T_id r: rms / max (deg/s)", lambda s: f"{s['q_tracking_rms_deg_s']:.3f} / {s['q_tracking_max_deg_s']:.2f}"),
+            ("σ-threshold: false alarms; fault-free peak \\|z\\|/h", lambda s: f"{s['false_alarms']}; " + " / ".join(
+                f"{v:.2f}" for v in s["max_fault_free_ratio"] or ()))]
+    rows += [(f"σ-threshold: {f}", lambda s, f=f: _outcome(s["faults"][f])) for f in summaries[names[0]]["faults"]]
+    if all(summaries[n].get("sequential") for n in names):
+        rows += [("CUSUM (0.01/h): false alarms; fault-free peak g/h", lambda s: f"{s['sequential']['false_alarms']}; "
+                  + " / ".join(f"{v:.2f}" for v in s["sequential"]["max_fault_free_ratio"] or ()))]
+        rows += [(f"CUSUM: {f}", lambda s, f=f: _outcome(s["sequential"]["faults"][f]))
+                 for f in summaries[names[0]]["faults"]]
+    lines = ["## Transition flights on the nonlinear F-16", "",
+             f"Seed {summaries[names[0]]['seed']}, sensor noise {'on' if summaries[names[0]]['noise'] else 'off'}; "
+             "figures `flight_<name>.png`, numbers `flights.json`.", "",
+             "| | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    lines += ["| " + label + " | " + " | ".join(cell(summaries[n]) for n in names) + " |" for label, cell in rows]
+    return "\n".join(lines) + "\n"
 
 
 def plot_flight(record, path, schedule=None) -> Path:
@@ -130,6 +166,7 @@ def write_flights(schedule_dir, manoeuvres=None, *, seed: int = 0, progress=prin
         plot_flight(record, folder / f"flight_{manoeuvre.name}.png", schedule)
         summaries[manoeuvre.name] = {"manoeuvre": record.manoeuvre, **record.summary}
         write_json(folder / "flights.json", summaries)
+        (folder / "flights.md").write_text(flights_report(summaries), encoding="utf-8")
         if progress is not None:
             progress(flight_line(manoeuvre.name, record.summary))
     return summaries
