@@ -346,7 +346,7 @@ def test_mixed_bound_does_not_stall_on_a_repeated_real_block():
 
 
 def test_corrupted_certificates_are_rejected():
-    from robustfdi.robust.mu_bounds import _delta_defects
+    from robustfdi.robust.mu_lower_certificate import delta_defects as _delta_defects
     from robustfdi.robust.mu_structure import BlockStructure
 
     blocks = [[-1, 0], [1, 1], [1, 1]]
@@ -425,10 +425,10 @@ def test_a_failed_candidate_falls_back_without_sinking_the_call(monkeypatch):
     original = mu_bounds._subspace_lower
 
     def corrupted(*args):
-        val, Q, lam, b, w = original(*args)
+        (val, Q, lam, b, w), sigma_max = original(*args)
         Q = Q.copy()
         Q[:1, 0, 3] = 0.5          # off the block structure at the first frequency
-        return val, Q, lam, b, w
+        return (val, Q, lam, b, w), sigma_max
 
     monkeypatch.setattr(mu_bounds, "_subspace_lower", corrupted)
     b = mussv(M, blocks)

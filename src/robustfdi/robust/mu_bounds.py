@@ -19,12 +19,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from robustfdi.errors import VerificationError
-from robustfdi.robust.mu_lower import (accurate_rayleigh, complex_power_iteration, eigen_score,
-                                       singular_subspace_candidates, structured_unitary)
+from robustfdi.robust.mu_lower import (complex_power_iteration, eigen_score, leading_singular, staged_candidates,
+                                       structured_unitary)
+from robustfdi.robust.mu_lower_certificate import certified_lower
 from robustfdi.robust.mu_lower_mixed import mixed_lower_bound
 from robustfdi.robust.mu_structure import BlockStructure
-from robustfdi.robust.mu_upper import (DScaling, GScaling, dg_matrix, minimize_dg_bound, minimize_dscaled_norm,
-                                       perron_start, power_iteration_start, ynd_certificate)
+from robustfdi.robust.mu_scaling import DScaling, GScaling, osborne_start, perron_start
+from robustfdi.robust.mu_upper import left_solve, minimize_dscaled_norm
+from robustfdi.robust.mu_upper_mixed import dg_matrix, minimize_dg_bound, ynd_certificate
 
 __all__ = ["MuBounds", "mussv"]
 
@@ -94,21 +96,15 @@ class MuBounds:
         }
 
 
-def _sigma_max(A: np.ndarray) -> np.ndarray:
-    return np.linalg.svd(A, compute_uv=False)[:, 0]
-
-
 def _complex_upper(st: BlockStructure, M: np.ndarray, rtol: float, gap_rtol: float, warm_start: bool):
-    """Optimized scalings x (nw, P) for the complex D-scaled bound, with neighbour warm starts,
-    and the power iteration's lower-bound candidate (None unless it started the scalings).
+    """(DScaling, optimized scalings x (nw, P)) for the complex D-scaled bound, with neighbour
+    warm starts.
 
-    Full-block structures start from the scalings of the power iteration's fixed point
-    (:func:`power_iteration_start`), which are optimal where it reaches μ; the others from the
-    Perron scalings."""
+    Structures of full and 1×1 blocks start from the block Osborne balancing
+    (:func:`osborne_start`, elementwise and cheap), the others from the Perron scalings."""
     scaling = DScaling(st)
-    candidate = None
-    if np.all(st.full) and len(st) > 1:
-        x0, candidate = power_iteration_start(st, M)
+    if scaling.scalar:
+        x0 = osborne_start(st, M)
     else:
         x0 = scaling.from_scalars(perron_start(st, M))
     upper, x, certified = minimize_dscaled_norm(st, M, x0, rtol=rtol, gap_rtol=gap_rtol)
@@ -122,36 +118,40 @@ def _complex_upper(st: BlockStructure, M: np.ndarray, rtol: float, gap_rtol: flo
             idx = idx[~certified[idx]]
             if idx.size == 0:
                 continue
-            parts = scaling.blocks_of(cand[idx])
-            val = _sigma_max(st.assemble(parts, "left") @ M[idx] @ st.assemble(scaling.inverse_blocks(parts), "right"))
+            val = leading_singular(scaling.scaled(M[idx], cand[idx]), count=0)[0][:, 0]
             redo = idx[val < upper[idx] * (1.0 - 1e-6)]
             if redo.size:
                 u2, x2, _ = minimize_dscaled_norm(st, M[redo], cand[redo], rtol=rtol, gap_rtol=gap_rtol)
                 better = u2 < upper[redo]
                 upper[redo[better]], x[redo[better]] = u2[better], x2[better]
-    return scaling, x, candidate
+    return scaling, x
 
 
 def _subspace_lower(st, M, Dl, Dr):
     """The best structured Q from the optimally scaled matrix's leading singular vectors
     (:func:`singular_subspace_candidates`): (ρ-value, Q, λ, b, w) (:func:`eigen_score`) with
     (b, w) the vectors in M's own coordinates (b an eigenvector estimate of MQ, and a
-    power-iteration start)."""
+    power-iteration start), and σ̄(A), the upper bound at these scalings (the same SVD)."""
     A = Dl @ M @ np.linalg.inv(Dr)
-    U, _, Vh = np.linalg.svd(A, full_matrices=False)
+    s, U, V = leading_singular(A)
     nw = M.shape[0]
     best, Q_best = np.full(nw, -1.0), np.zeros((nw, st.n_out, st.n_in), dtype=complex)
     lam_best = np.zeros(nw, dtype=complex)
     b_best, w_best = np.zeros((nw, st.n_in), dtype=complex), np.zeros((nw, st.n_out), dtype=complex)
-    for u, v in singular_subspace_candidates(st, U, np.conj(np.swapaxes(Vh, 1, 2))):
+
+    def score(rows, u, v):
         Q = structured_unitary(st, u, v)
-        b = np.linalg.solve(Dl, u[..., None])[..., 0]
+        b = left_solve(Dl[rows], u)
         b /= np.linalg.norm(b, axis=1)[:, None]
-        val, lam = eigen_score(M, Q, b)
-        k = val > best
-        best[k], Q_best[k], lam_best[k], b_best[k] = val[k], Q[k], lam[k], b[k]
-        w_best[k] = np.einsum("kij,kj->ki", Dr[k], v[k])
-    return best, Q_best, lam_best, b_best, w_best
+        val, lam, b = eigen_score(M[rows], Q, b, return_vectors=True)
+        better = val > best[rows]
+        k = rows[better]
+        best[k], Q_best[k], lam_best[k], b_best[k] = val[better], Q[better], lam[better], b[better]
+        w_best[k] = np.einsum("kij,kj->ki", Dr[k], v[better])
+        return np.maximum(val, best[rows])
+
+    staged_candidates(st, U, V, s, score)
+    return (best, Q_best, lam_best, b_best, w_best), s[:, 0]
 
 
 def _power_starts(st, b0, w0, starts, rng):
@@ -163,128 +163,6 @@ def _power_starts(st, b0, w0, starts, rng):
         b = rng.standard_normal((nw, st.n_in)) + 1j * rng.standard_normal((nw, st.n_in))
         w = rng.standard_normal((nw, st.n_out)) + 1j * rng.standard_normal((nw, st.n_out))
         yield b, w
-
-
-def structured_norm(st, Delta: np.ndarray) -> np.ndarray:
-    """σ̄ of the block-diagonal Δ (nw, ΣR, ΣC) as the largest σ̄ of its blocks: the Frobenius
-    norm of a block with one row or column, else its largest singular value (the part off
-    the blocks is measured by ``structure_defect``)."""
-    out = np.zeros(Delta.shape[0])
-    for blk in st.blocks:
-        sub = Delta[:, blk.cols, blk.rows]
-        if min(blk.n_out, blk.n_in) == 1:
-            norm = np.sqrt(np.sum(sub.real ** 2 + sub.imag ** 2, axis=(1, 2)))
-        else:
-            norm = _sigma_max(sub)
-        out = np.maximum(out, norm)
-    return out
-
-
-def _delta_defects(st, M, Delta, lower, vectors=None):
-    """Per row, the three certificate defects of Δ (relative; 0 where lower = 0):
-    deviation from the block structure · lower, σ_min(I − MΔ) / max(1, σ̄(MΔ)) and
-    |σ̄(Δ) · lower − 1|.  With ``vectors`` x (a null vector estimate of I − MΔ per row) the
-    second is bounded from above by ‖(I − MΔ)x‖ / max(‖x‖, ‖MΔx‖) (σ_min(I − MΔ) ≤
-    ‖(I − MΔ)x‖/‖x‖ and σ̄(MΔ) ≥ ‖MΔx‖/‖x‖), without a singular value decomposition."""
-    nw = M.shape[0]
-    out = np.zeros((3, nw))
-    pos = np.flatnonzero(lower > 0)
-    if pos.size == 0:
-        return out
-    out[0, pos] = st.structure_defect(Delta[pos]) * lower[pos]
-    if vectors is None:
-        MD = M[pos] @ Delta[pos]
-        smin = np.linalg.svd(np.eye(M.shape[1]) - MD, compute_uv=False)[:, -1]
-        out[1, pos] = smin / np.maximum(1.0, _sigma_max(MD))
-    else:
-        x = vectors[pos]
-        y = (M[pos] @ (Delta[pos] @ x[:, :, None]))[:, :, 0]
-        norm = lambda v: np.sqrt(np.sum(v.real ** 2 + v.imag ** 2, axis=1))  # noqa: E731
-        out[1, pos] = norm(x - y) / np.maximum(norm(x), norm(y))
-    out[2, pos] = np.abs(structured_norm(st, Delta[pos]) * lower[pos] - 1.0)
-    return out
-
-
-def _eigenpair(st, M, D0, vectors, real_rtol):
-    """(λ, x) per row: the eigenvalue of M D0 that rescales D0 onto the singularity, with its
-    eigenvector.  From the estimate ``vectors`` (Rayleigh quotient) where that is accurate,
-    else the eigenvalue of largest modulus (real ones only when the structure has real
-    blocks, |Im λ| ≤ real_rtol·|λ|, then λ := Re λ); λ = 0 where there is none."""
-    nw = M.shape[0]
-    lam, x = np.zeros(nw, dtype=complex), np.zeros((nw, M.shape[1]), dtype=complex)
-    dense = np.ones(nw, dtype=bool)
-    if vectors is not None:
-        v = vectors / np.maximum(np.linalg.norm(vectors, axis=1), 1e-300)[:, None]
-        lam_r, good = accurate_rayleigh(M, D0, v)
-        mag = np.abs(lam_r)
-        if st.has_real:
-            good &= np.abs(lam_r.imag) <= real_rtol * mag
-            lam_r = lam_r.real.astype(complex)
-        lam[good], x[good], dense = lam_r[good], v[good], ~good
-    rows = np.flatnonzero(dense)
-    if rows.size:
-        vals, vecs = np.linalg.eig(M[rows] @ D0[rows])
-        mag = np.abs(vals)
-        if st.has_real:
-            mag = np.where(np.abs(vals.imag) <= real_rtol * mag, mag, 0.0)
-        k = np.argmax(mag, axis=1)
-        pick = np.take_along_axis(vals, k[:, None], axis=1)[:, 0]
-        lam[rows] = np.where(np.take_along_axis(mag, k[:, None], axis=1)[:, 0] > 0,
-                             pick.real if st.has_real else pick, 0.0)
-        x[rows] = np.take_along_axis(vecs, k[:, None, None], axis=2)[:, :, 0]
-    return lam, x
-
-
-def _certify(st, M, candidate, vectors=None, *, verify_rtol, real_rtol):
-    """Self-certified lower bounds from candidate perturbation directions.
-
-    Each nonzero candidate (structured, e.g. Q/λ of the power iteration) is normalized to
-    Δ₀ with σ̄(Δ₀) = 1 *as measured*, and rescaled exactly onto the singularity: with λ an
-    eigenvalue of MΔ₀ (:func:`_eigenpair`; from the approximate eigenvectors ``vectors``
-    where given and accurate), Δ = Δ₀/λ makes I − MΔ singular and ``lower = 1/σ̄(Δ)``.
-    Then Δ is checked (:func:`_delta_defects` ≤ verify_rtol, the singularity on the
-    eigenvector).  Returns (lower, Delta, ok); rows that fail or have no candidate get
-    lower = 0, Delta = 0, ok = False.
-    """
-    nw = M.shape[0]
-    lower, Delta = np.zeros(nw), np.zeros_like(candidate)
-    x = np.zeros((nw, M.shape[1]), dtype=complex)
-    norm = structured_norm(st, candidate)
-    rows = np.flatnonzero((norm > 0) & np.isfinite(norm))
-    if rows.size:
-        D0 = candidate[rows] / norm[rows, None, None]
-        lam, xr = _eigenpair(st, M[rows], D0, None if vectors is None else vectors[rows], real_rtol)
-        found = lam != 0
-        rows, D0, lam = rows[found], D0[found], lam[found]
-        Delta[rows] = D0 / lam[:, None, None]
-        x[rows] = xr[found]
-        lower[rows] = 1.0 / structured_norm(st, Delta[rows])
-    ok = np.all(_delta_defects(st, M, Delta, lower, x) <= verify_rtol, axis=0) & (lower > 0)
-    lower[~ok], Delta[~ok] = 0.0, 0.0
-    return lower, Delta, ok
-
-
-def _structured_rotation(st) -> np.ndarray:
-    """The structured Q with the identity (or [I 0]) on every block: ρ(MQ) ≤ μ always."""
-    Q = np.zeros((st.n_out, st.n_in), dtype=complex)
-    for blk in st.blocks:
-        Q[blk.cols, blk.rows] = np.eye(blk.n_out, blk.n_in)
-    return Q
-
-
-def _certified_lower(st, M, candidate, vectors=None, *, verify_rtol, real_rtol):
-    """(lower, Delta, fallback): the candidates certified by :func:`_certify`; where one fails
-    its check the structured identity rotation is certified instead, else lower = 0.
-    ``fallback`` marks those rows (a failed candidate is never reported)."""
-    lower, Delta, ok = _certify(st, M, candidate, vectors, verify_rtol=verify_rtol, real_rtol=real_rtol)
-    failed = np.flatnonzero(~ok & np.any(candidate != 0, axis=(1, 2)))
-    if failed.size:
-        rotation = np.broadcast_to(_structured_rotation(st), (failed.size, st.n_out, st.n_in)).copy()
-        lower[failed], Delta[failed], _ = _certify(st, M[failed], rotation, verify_rtol=verify_rtol,
-                                                   real_rtol=real_rtol)
-    fallback = np.zeros(M.shape[0], dtype=bool)
-    fallback[failed] = True
-    return lower, Delta, fallback
 
 
 def mussv(M, blocks, *, upper_rtol: float = 1e-14, gap_rtol: float = 1e-11, lower_iterations: int = 400,
@@ -334,8 +212,8 @@ def mussv(M, blocks, *, upper_rtol: float = 1e-14, gap_rtol: float = 1e-11, lowe
     """
     st = BlockStructure(blocks)
     Mb = st.check_matrix(M)
-    # μ(sM) = s μ(M) for s > 0: work on σ̄(M) = 1 so that nothing under- or overflows
-    scale = _sigma_max(Mb)
+    # μ(sM) = s μ(M) for s > 0: work on max|M_ij| = 1 so that nothing under- or overflows
+    scale = np.max(np.abs(Mb), axis=(1, 2))
     scale = np.where(scale > 0, scale, 1.0)
     options = dict(upper_rtol=upper_rtol, gap_rtol=gap_rtol, lower_iterations=lower_iterations,
                    lower_starts=lower_starts,
@@ -356,18 +234,13 @@ def _bounds(st, Mb, *, upper_rtol, gap_rtol, lower_iterations, lower_starts, ver
     # with real blocks the complex scalings only start the D-G search, which ended worse
     # from the certified early stop's point of the flat optimal set (distillation, mixed:
     # 2.3e-8 above ab13md instead of 1.5e-8): run the complex optimization to its end there
-    scaling, x, start = _complex_upper(cst, Mb, upper_rtol, None if st.has_real else gap_rtol, warm_start)
+    scaling, x = _complex_upper(cst, Mb, upper_rtol, None if st.has_real else gap_rtol, warm_start)
     D_blocks = scaling.hermitian_blocks(x)
     Dl, Dr = st.assemble(D_blocks, "left"), st.assemble(D_blocks, "right")
-    upper = _sigma_max(Dl @ Mb @ np.linalg.inv(Dr))
     G = (np.zeros((nw, st.n_in, st.n_in)), np.zeros((nw, st.n_in, st.n_out)),
          np.zeros((nw, st.n_out, st.n_out)))
 
-    lower, Q_best, lam_best, b_best, w_best = _subspace_lower(cst, Mb, Dl, Dr)
-    if start is not None:
-        better = start[0] > lower
-        for target, source in zip((lower, Q_best, lam_best, b_best, w_best), start):
-            target[better] = source[better]
+    (lower, Q_best, lam_best, b_best, w_best), upper = _subspace_lower(cst, Mb, Dl, Dr)
     for b0, w0 in _power_starts(cst, b_best.copy(), w_best.copy(), lower_starts, rng):
         # later starts only where the bound is not yet within reach of the upper bound
         # (with real blocks this is the complexified problem, a start for the mixed search)
@@ -388,7 +261,7 @@ def _bounds(st, Mb, *, upper_rtol, gap_rtol, lower_iterations, lower_starts, ver
                                          iterations=12, rng=rng)
     else:
         candidate = Q_best
-    lower, Delta, fallback = _certified_lower(st, Mb, candidate, None if st.has_real else b_best,
+    lower, Delta, fallback = certified_lower(st, Mb, candidate, None if st.has_real else b_best,
                                               verify_rtol=verify_rtol,
                                               real_rtol=real_eigenvalue_rtol)
     if st.has_real:
@@ -461,7 +334,7 @@ def _mixed_upper(st, M, x_complex, rtol, certificate_rtol, g0=None, strict=True)
     if np.any(zero):
         # no G certificate in the YND form for β = 0: λ_max(H) ≤ 0 itself certifies μ ≤ β for
         # every β > 0 (H − β² I is then negative definite), i.e. μ = 0
-        _, _, _, _, H = dg_matrix(DScaling(st), GScaling(st), M[zero],
+        _, _, H = dg_matrix(DScaling(st), GScaling(st), M[zero],
                                       np.concatenate([x_d[zero], g[zero]], axis=1))
         uncertified = np.linalg.eigvalsh(H)[:, -1] > 0
         if np.any(uncertified) and strict:
