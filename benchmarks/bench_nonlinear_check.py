@@ -1,5 +1,5 @@
 """Why ``nonlinear_vs_linear`` fails with the mu 1.3594 D-K controller, and why no candidate
-fix is legitimate: the numbers of docs/notes/nlcheck.md.
+fix is legitimate: the numbers of docs/VALIDATION.md, "The nonlinear-vs-linear check".
 
     PYTHONPATH=src python3 benchmarks/bench_nonlinear_check.py [--design-dir DIR]
         [--evaluations N] [--skip-dk]

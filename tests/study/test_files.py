@@ -239,7 +239,7 @@ def test_best_tustin_keeps_a_lightly_damped_slow_mode_in_place():
     assert warped.at_rad_s == pytest.approx(wn, rel=0.05) and warped.max_relative_error > shift / (2 * zeta)
 
 
-#: The filter-file example of docs/notes/qdelay.md (for docs/USAGE.md, "Controller and filter files"):
+#: The filter-file example of docs/USAGE.md ("Decision logic: a post-filter per residual", filter files):
 #: keep the two identical.  It runs filter.json on a recorded flight (flight.npz) in plain numpy.
 FILTER_FILE_EXAMPLE = '''
 import json
@@ -261,6 +261,13 @@ for k in range(signals.shape[1]):
 alarm, isolated = run_decision_record(decision, residuals, flight["u"])
 print(alarm * decision["dt"] if alarm >= 0 else None, decision["residuals"][isolated] if alarm >= 0 else None)
 '''
+
+
+def test_filter_file_example_is_the_one_usage_documents():
+    from pathlib import Path
+
+    usage = (Path(__file__).resolve().parents[2] / "docs" / "USAGE.md").read_text()
+    assert "```python" + FILTER_FILE_EXAMPLE + "```" in usage
 
 
 def test_filter_file_example_runs_the_file_on_a_recorded_flight(tmp_path, monkeypatch, capsys):

@@ -162,7 +162,7 @@ def test_exact_q_residual_reads_slow_offsets_by_the_flight_path_kinematics(loop)
     # its static row h has h_q = 1 and h . G_el(0) = 0; what it makes of a slow an offset
     # is, to leading order, the wings-level kinematics q = gamma' = (g / VT)(an - cos gamma):
     # -57.3 g/VT = -3.672 deg/s per g.  Measured: -3.611 (this 7-state design), -3.655 (the
-    # noise-optimal one, docs/notes/nlcheck.md); the rest is the linear model's thrust and
+    # noise-optimal one, docs/VALIDATION.md, "The nonlinear-vs-linear check"); the rest is the linear model's thrust and
     # drag terms in its low-frequency q-an relation, which the kinematics leaves out.
     import control as ct
 

@@ -41,7 +41,7 @@ def test_results_json_schema(study):
     assert all(c["passed"] for c in results["checks"] if c["name"] != "nonlinear_vs_linear")
     # with the D-K controller of mu 1.3594 the nonlinear run departs (0.68 of the q
     # residual's linear peak): a failed check comes with its diagnosis, whose split by
-    # nonlinear term reproduces the departure the check measured (docs/notes/nlcheck.md)
+    # nonlinear term reproduces the departure the check measured (docs/VALIDATION.md, "The nonlinear-vs-linear check")
     nonlinear = next(c for c in results["checks"] if c["name"] == "nonlinear_vs_linear")
     if not nonlinear["passed"]:
         diagnosis = results["nonlinear_deviation"]

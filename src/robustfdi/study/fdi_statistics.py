@@ -42,7 +42,8 @@ from robustfdi.study import figures as figs
 #: Elevator 0.3 s (docs/VALIDATION.md: 0.5 s adds 0.1-0.2 s of delay, 0.2 s gains < 0.1 s). The q residual's
 #: own (3/(s+3))^2 fault response already smooths its noise and its delay is that lag plus the
 #: post-filter's: at 0.05 s the paper's doublet has a median / worst delay of 0.92 / 1.33 s (0.3 s: 1.19 /
-#: 1.52 s; benchmarks/bench_montecarlo.py, docs/notes/qdelay.md); 0.03 s gains 0.03 s but raises the
+#: 1.52 s; benchmarks/bench_montecarlo.py; docs/VALIDATION.md, "Decision logic: a post-filter per
+#: residual"); 0.03 s gains 0.03 s but raises the
 #: guaranteed doublet size from 0.18 to 0.19 deg/s (0.12 at 0.3 s).
 POST_FILTER_S = (0.3, 0.05)
 #: Largest CUSUM drifts (deg, deg/s): Page's nu/2 for the paper's 0.2 deg/s q fault; for the 1 deg
