@@ -77,4 +77,9 @@ def test_reproduce_strict_exits_1_on_a_failed_check(tmp_path, capsys):
     assert main(["reproduce", "--preset", preset, "--out", str(out), "--quiet", "--strict"]) == 1
     summary = capsys.readouterr().out
     assert "[FAIL] residual_q_sensor[four_state]" in summary and "[pass] settling_time" in summary
-    assert json.loads((out / "results.json").read_text())["status"] == "complete"
+    results = json.loads((out / "results.json").read_text())
+    assert results["status"] == "complete"
+    # this short loop's nonlinear departure is not the airframe's alone (exponent far from 1):
+    # the term split misses its superposition check, and the diagnosis says so instead of aborting
+    deviation = results["nonlinear_deviation"]
+    assert deviation["decomposition"] is None and "split by nonlinear term is not verified" in deviation["cause"]

@@ -37,7 +37,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from robustfdi.errors import InputError
+from robustfdi.errors import InputError, VerificationError
 from robustfdi.sim.closed_loop import closed_loop, simulate_linear, simulate_nonlinear
 from robustfdi.sim.scenarios import PiecewiseConstant
 from robustfdi.study import figures as figs
@@ -59,7 +59,9 @@ class NonlinearDeviation:
     relative to trim that its flight path implies (altitude held in the run itself);
     ``noise_free`` that the run had no sensor noise;
     ``decomposition`` the departure of every signal split by nonlinear term
-    (:class:`robustfdi.study.model_error.ModelErrorDecomposition`);
+    (:class:`robustfdi.study.model_error.ModelErrorDecomposition`), or None where the
+    split fails its superposition check (it covers the airframe's terms only, not e.g. an
+    acting actuator limit): ``cause`` then says by how much it missed;
     ``elevator_fault_rejection`` the loop's low-frequency gains from an elevator offset to
     q and θ and its slowest pole; ``residual_static_rows`` each residual's static gain from
     y_alpha, y_q, y_an; ``cause`` the conclusion in words.
@@ -77,7 +79,7 @@ class NonlinearDeviation:
     max_pitch_change_deg: float
     min_altitude_change_ft: float
     noise_free: bool
-    decomposition: ModelErrorDecomposition
+    decomposition: ModelErrorDecomposition | None
     elevator_fault_rejection: dict
     residual_static_rows: dict
     cause: str
@@ -90,7 +92,7 @@ class NonlinearDeviation:
                 "position_limit_deg": self.position_limit_deg, "max_speed_change_ft_s": self.max_speed_change_ft_s,
                 "max_pitch_change_deg": self.max_pitch_change_deg,
                 "min_altitude_change_ft": self.min_altitude_change_ft, "noise_free": self.noise_free,
-                "decomposition": self.decomposition.to_dict(),
+                "decomposition": None if self.decomposition is None else self.decomposition.to_dict(),
                 "elevator_fault_rejection": dict(self.elevator_fault_rejection),
                 "residual_static_rows": dict(self.residual_static_rows), "cause": self.cause}
 
@@ -169,16 +171,22 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
     climb = states[:, 0] * np.sin(states[:, 2] - states[:, 1])
     altitude = np.concatenate([[0.0], np.cumsum(0.5 * (climb[1:] + climb[:-1]) * np.diff(nonlinear.t))])
     worst = max(full, key=full.get)
-    decomposition = decompose(components, scenario, trim_point, nonlinear, simulation, signals=signals,
-                              superposition_rtol=superposition_rtol)
+    try:
+        decomposition = decompose(components, scenario, trim_point, nonlinear, simulation, signals=signals,
+                                  superposition_rtol=superposition_rtol)
+    except VerificationError as failure:
+        decomposition, split_failure = None, str(failure)
     rejection = elevator_fault_rejection(components)
     limits_idle = rate < ELEVATOR_RATE_LIMIT_DEG_S and position < ELEVATOR_LIMIT_DEG
     if limits_idle and abs(exponent[worst] - 1.0) <= exponent_tol:
-        shares = decomposition.term_at_peak[worst]
-        split = ", ".join(f"{term} {value:+.3g}" for term, value in shares.items())
+        if decomposition is None:
+            split = f"its split by nonlinear term is not verified ({split_failure})"
+        else:
+            split = ("at its peak it is " + ", ".join(f"{term} {value:+.3g}" for term, value
+                                                      in decomposition.term_at_peak[worst].items())
+                     + f" (of {decomposition.observed_peak[worst]:.3g}, by superposition through the linear loop)")
         cause = (f"nonlinear flight dynamics: the largest departure ({worst}, {full[worst]:.3g}) is second order in "
-                 f"the amplitude (exponent {exponent[worst]:.2f}); at its peak it is {split} "
-                 f"(of {decomposition.observed_peak[worst]:.3g}, by superposition through the linear loop); the "
+                 f"the amplitude (exponent {exponent[worst]:.2f}); {split}; the "
                  f"motion reaches VT {speed:.1f} ft/s and theta {pitch:.1f} deg from trim (altitude "
                  f"{float(altitude.min()):+.0f} ft): the loop passes an elevator offset to q with "
                  f"{rejection['q_deg_s_per_deg'][-1]:.3g} deg/s per deg at {rejection['frequencies_rad_s'][-1]:g} "
@@ -193,6 +201,8 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
                  f"{position:.3g} of {ELEVATOR_LIMIT_DEG:g} deg)")
     else:
         cause = f"undetermined: exponent {exponent[worst]:.2f} of the largest departure ({worst}) is neither 0 nor 1"
+    if decomposition is None and not (limits_idle and abs(exponent[worst] - 1.0) <= exponent_tol):
+        cause += f"; the split by nonlinear term is not verified ({split_failure})"
     diagnosis = NonlinearDeviation(scale, full, reduced, exponent, rate, ELEVATOR_RATE_LIMIT_DEG_S, position,
                                    ELEVATOR_LIMIT_DEG, speed, pitch, float(altitude.min()), True, decomposition,
                                    rejection, residual_static_rows(components), cause)
@@ -224,14 +234,15 @@ def _figure(linear, nonlinear, linear_small, nonlinear_small, states, altitude, 
     ax.set_title(f"nonlinear excursion; rate {diagnosis.max_actuator_rate_deg_s:.3g} of "
                  f"{diagnosis.rate_limit_deg_s:g} deg/s, |elevator| {diagnosis.max_elevator_abs_deg:.3g} deg")
     ax = axes[3, 0]
-    parts = diagnosis.decomposition.series[worst]
-    ax.plot(t, parts["observed"], "k-", linewidth=2, label="NL − linear (observed)")
-    for term, values in parts.items():
-        if term != "observed":
-            ax.plot(t, values, "--", label=f"{term} term alone (linear loop)")
+    ax.plot(t, nonlinear[worst] - linear[worst], "k-", linewidth=2, label="NL − linear (observed)")
+    if diagnosis.decomposition is not None:
+        for term, values in diagnosis.decomposition.series[worst].items():
+            if term != "observed":
+                ax.plot(t, values, "--", label=f"{term} term alone (linear loop)")
     ax.set_ylabel("departure")
     ax.set_xlabel("time (s)")
-    ax.set_title(f"{worst}: split by nonlinear term (the parts add up)")
+    ax.set_title(f"{worst}: split by nonlinear term " + ("(the parts add up)" if diagnosis.decomposition is not None
+                                                        else "not verified (see the cause)"))
     for ax in axes[:, 0]:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize="small")
