@@ -19,6 +19,23 @@ from tqdm import tqdm
 from robustfdi.study.envelope import run_envelope
 
 
+def add_grid_arguments(parser, what: str = "") -> None:
+    """``--preset``, ``--mach``, ``--altitude``: the Mach x altitude grid of a campaign
+    (``what`` prefixes the grids' help, e.g. "design ")."""
+    parser.add_argument("--preset", default="paper", help="a bundled preset name (paper) or a TOML file path")
+    parser.add_argument("--mach", default="0.3:0.8:0.1", help=f"{what}Mach grid (default 0.3:0.8:0.1)")
+    parser.add_argument("--altitude", default="0:30000:10000", help=f"{what}altitude grid, ft (default 0:30000:10000)")
+
+
+def add_cluster_arguments(parser) -> None:
+    """``--workers``, ``--scheduler``: where a campaign's Dask tasks run."""
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes of the local Dask cluster (default: all CPUs)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="run on an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (default: start a "
+                             "LocalCluster on 127.0.0.1)")
+
+
 def register(subparsers) -> None:
     """Add the ``envelope`` subcommand."""
     parser = subparsers.add_parser(
@@ -27,15 +44,9 @@ def register(subparsers) -> None:
                     "H-infinity controller around each point's plant (RS, NP, RP mu bounds), compute the "
                     "point-design gamma and the detection filters. Grid specs: start:stop:step (stop "
                     "included), a comma list, or one value.")
-    parser.add_argument("--preset", default="paper", help="a bundled preset name (paper) or a TOML file path")
-    parser.add_argument("--mach", default="0.3:0.8:0.1", help="Mach grid (default 0.3:0.8:0.1)")
-    parser.add_argument("--altitude", default="0:30000:10000", help="altitude grid in ft (default 0:30000:10000)")
+    add_grid_arguments(parser)
     parser.add_argument("--xcg", default=None, help="c.g. grid, fraction of the mean chord (default: the preset's)")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="worker processes of the local Dask cluster (default: all CPUs)")
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="run on an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (default: start a "
-                             "LocalCluster on 127.0.0.1)")
+    add_cluster_arguments(parser)
     parser.add_argument("--no-point-design", action="store_true",
                         help="skip the per-point H-infinity designs (the fixed-controller analysis stays)")
     parser.add_argument("--no-fdi", action="store_true", help="skip the per-point detection filters")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import sys
 
+from robustfdi.cli.envelope import add_cluster_arguments, add_grid_arguments
 from robustfdi.study.envelope_grid import parse_grid
 from robustfdi.study.schedule_report import run_schedule
 
@@ -25,17 +26,13 @@ def register(subparsers) -> None:
                     "point of a Mach x altitude grid, schedule them on Mach and altitude (bilinear "
                     "interpolation of the observer gains), verify on a finer grid (stability, mu_RS, mu_RP, "
                     "filter cross-coupling and command leakage) and write the heat maps and a report section.")
-    parser.add_argument("--preset", default="paper", help="a bundled preset name (paper) or a TOML file path")
-    parser.add_argument("--mach", default="0.3:0.8:0.1", help="design Mach grid (default 0.3:0.8:0.1)")
-    parser.add_argument("--altitude", default="0:30000:10000", help="design altitude grid, ft (default 0:30000:10000)")
+    add_grid_arguments(parser, "design ")
     parser.add_argument("--shift", type=float, default=0.005,
                         help="spectral shift alpha in 1/s: each point is designed on P(s - alpha) (default 0.005)")
     parser.add_argument("--rs-target", type=float, default=0.9,
                         help="||M11||_inf each design point must reach by scaling its performance outputs (default 0.9)")
     parser.add_argument("--factor", type=int, default=4, help="verification grid refinement (default 4)")
-    parser.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per CPU)")
-    parser.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: a local "
-                        "cluster of --workers processes)")
+    add_cluster_arguments(parser)
     parser.add_argument("--out", default="robustfdi-schedule", help="output folder (default robustfdi-schedule)")
     parser.add_argument("--no-design-check", action="store_true",
                         help="skip the verification checks at the design points themselves")

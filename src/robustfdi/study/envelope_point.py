@@ -11,7 +11,7 @@ import control as ct
 import numpy as np
 
 from robustfdi.errors import InputError, OutOfEnvelopeError, RobustFDIError, TrimError
-from robustfdi.study.envelope_robustness import MU_OPTIONS, fixed_design as _fixed_design
+from robustfdi.study.envelope_robustness import MU_OPTIONS, fixed_design
 from robustfdi.study.report import json_safe
 
 __all__ = ["MU_OPTIONS", "RECORD_FORMAT", "longitudinal_modes", "design_filters", "evaluate_point", "ss_from_dict", "trim_at"]
@@ -205,7 +205,7 @@ def evaluate_point(task: Mapping, common: Mapping | None = None) -> dict:
         record["fixed_design"] = {}
         for name, K in controllers.items():
             stages = {}
-            record["fixed_design"][name] = step(f"fixed_design.{name}", lambda K=K, stages=stages: _fixed_design(
+            record["fixed_design"][name] = step(f"fixed_design.{name}", lambda K=K, stages=stages: fixed_design(
                 plant, K, stability_margin=margin, check_rtol=check_rtol, mu_options=options.get("mu"),
                 timings=stages))
             record["cpu_s"].update({f"fixed_design.{name}.{stage}": seconds for stage, seconds in stages.items()})

@@ -178,7 +178,8 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
         decomposition, split_failure = None, str(failure)
     rejection = elevator_fault_rejection(components)
     limits_idle = rate < ELEVATOR_RATE_LIMIT_DEG_S and position < ELEVATOR_LIMIT_DEG
-    if limits_idle and abs(exponent[worst] - 1.0) <= exponent_tol:
+    second_order = limits_idle and abs(exponent[worst] - 1.0) <= exponent_tol
+    if second_order:
         if decomposition is None:
             split = f"its split by nonlinear term is not verified ({split_failure})"
         else:
@@ -201,7 +202,7 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
                  f"{position:.3g} of {ELEVATOR_LIMIT_DEG:g} deg)")
     else:
         cause = f"undetermined: exponent {exponent[worst]:.2f} of the largest departure ({worst}) is neither 0 nor 1"
-    if decomposition is None and not (limits_idle and abs(exponent[worst] - 1.0) <= exponent_tol):
+    if decomposition is None and not second_order:
         cause += f"; the split by nonlinear term is not verified ({split_failure})"
     diagnosis = NonlinearDeviation(scale, full, reduced, exponent, rate, ELEVATOR_RATE_LIMIT_DEG_S, position,
                                    ELEVATOR_LIMIT_DEG, speed, pitch, float(altitude.min()), True, decomposition,

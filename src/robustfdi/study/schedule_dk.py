@@ -9,7 +9,7 @@ design point, for comparison with the scheduled H-infinity controller there: D-K
 iteration (:func:`robustfdi.robust.dk.dksyn`, the preset's ``[dk]`` settings) on the
 alpha-shifted plant P(s - alpha) (the same spectral margin as the schedule), the
 controller shifted back (A_K - alpha I), and the true loop F_l(P, K) analysed with
-certified mu bounds (RS, NP, RP; :func:`robustfdi.study.envelope_point._fixed_design`).
+certified mu bounds (RS, NP, RP; :func:`robustfdi.study.envelope_robustness.fixed_design`).
 """
 
 from __future__ import annotations
@@ -30,14 +30,12 @@ def dk_point(task: Mapping, common: Mapping | None = None) -> dict:
     import control as ct
 
     from robustfdi.robust.dk import dksyn
-    from robustfdi.study.envelope_point import _fixed_design
-    from robustfdi.study.schedule_points import point_plant
+    from robustfdi.study.envelope_robustness import fixed_design
+    from robustfdi.study.schedule_points import point_task
 
     started = time.perf_counter()
-    task = {**(common or {}), **task}
+    task, shift, (_, _, plant) = point_task(task, common)
     preset, options = task["preset"], task["options"]
-    shift = float(options["spectral_shift"])
-    _, _, plant = point_plant(task["mach"], task["altitude_ft"], preset)
     P = plant.P
     shifted = ct.ss(P.A + shift * np.eye(P.nstates), P.B, P.C, P.D)
     d = preset["dk"]
@@ -47,7 +45,7 @@ def dk_point(task: Mapping, common: Mapping | None = None) -> dict:
     Ks = result.K
     K = ct.ss(np.asarray(Ks.A) - shift * np.eye(Ks.nstates), Ks.B, Ks.C, Ks.D,
               inputs=list(P.output_labels[-plant.nmeas:]), outputs=list(P.input_labels[-plant.ncon:]))
-    loop = _fixed_design(plant, K, stability_margin=options["stability_margin"], check_rtol=options["check_rtol"])
+    loop = fixed_design(plant, K, stability_margin=options["stability_margin"], check_rtol=options["check_rtol"])
     return json_safe({"mach": float(task["mach"]), "altitude_ft": float(task["altitude_ft"]),
                       "order": int(K.nstates), "mu_peak_shifted": result.mu_peak,
                       "mu_peak_lower_shifted": result.mu_peak_lower, "best_iteration": result.best_iteration,

@@ -68,6 +68,13 @@ def point_plant(mach: float, altitude_ft: float, preset: Mapping):
     return tp, airframe, generalized_plant(airframe, preset["plant"], trim_point=tp, preset=preset)
 
 
+def point_task(task: Mapping, common: Mapping | None = None):
+    """A design-point task merged with the campaign runner's ``common`` (the task winning):
+    ``(task, spectral shift, (trim point, airframe, plant))``, the last by :func:`point_plant`."""
+    task = {**(common or {}), **task}
+    return task, float(task["options"]["spectral_shift"]), point_plant(task["mach"], task["altitude_ft"], task["preset"])
+
+
 def design_point(task: Mapping, common: Mapping | None = None) -> dict:
     """The schedule's record at one design point (module docstring); raises robustfdi errors.
 
@@ -81,10 +88,8 @@ def design_point(task: Mapping, common: Mapping | None = None) -> dict:
     from robustfdi.study.schedule_trim import climb_trim_table, operating_point_record
 
     started = time.perf_counter()
-    task = {**(common or {}), **task}
+    task, shift, (tp, airframe, plant) = point_task(task, common)
     preset, options = task["preset"], task["options"]
-    shift = float(options["spectral_shift"])
-    tp, airframe, plant = point_plant(task["mach"], task["altitude_ft"], preset)
     P = plant.P
     if any(label.startswith("x[") for label in P.state_labels):
         raise InputError(f"generalized plant at Mach {task['mach']}, {task['altitude_ft']} ft lost its state names "

@@ -51,7 +51,8 @@ def verify_point(task: Mapping, common: Mapping | None = None) -> dict:
     under ``errors`` (the point then counts as failed), never dropped."""
     import control as ct
 
-    from robustfdi.study.envelope_point import _filter_in_loop, _fixed_design
+    from robustfdi.study.envelope_point import _filter_in_loop
+    from robustfdi.study.envelope_robustness import fixed_design
     from robustfdi.study.schedule import Schedule
     from robustfdi.study.schedule_points import point_plant
 
@@ -66,7 +67,7 @@ def verify_point(task: Mapping, common: Mapping | None = None) -> dict:
         K = scheduled.controller
         K = ct.ss(K.A, K.B, K.C, K.D, inputs=list(plant.P.output_labels[-plant.nmeas:]),
                   outputs=list(plant.P.input_labels[-plant.ncon:]))
-        record["loop"] = _fixed_design(plant, K, stability_margin=options["stability_margin"],
+        record["loop"] = fixed_design(plant, K, stability_margin=options["stability_margin"],
                                        check_rtol=options["check_rtol"])
         record["filter"] = _filter_in_loop(plant, K, {**statespace_dict(scheduled.filter),
                                                       "fault_names": list(schedule.fault_names)},
