@@ -12,6 +12,8 @@ from hypothesis import given, settings, strategies as st
 from robustfdi.errors import InputError
 from robustfdi.robust.norms import (cross_checked_hinf_norm, cross_checked_hinf_norms, freqresp, hinf_norm, lft_lower, lft_lower_response,
                                     linf_norm)
+from robustfdi.robust.frequency_response import balanced_realization
+from robustfdi.robust.norms import _checked_peak
 
 
 def random_stable_system(seed, n, ny, nu):
@@ -153,6 +155,50 @@ def test_cross_checked_hinf_norm_with_the_callers_poles_equals_the_recomputed_on
     assert cross_checked_hinf_norm(sys, poles=np.linalg.eigvals(sys.A)) == cross_checked_hinf_norm(sys)
     with pytest.raises(InputError, match="eigenvalues of A"):
         cross_checked_hinf_norm(sys, poles=np.linalg.eigvals(sys.A)[1:])
+
+
+PEAK_CHECK = dict(rtol=1e-8, axis_tol=1e-7, agree_tol=1e-6, near_axis_tol=1e-3)
+
+
+def balanced_arrays(sys):
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
+    return (*balanced_realization(A, B, C), D)
+
+
+def test_checked_peak_rejects_a_claim_below_the_norm_and_one_its_frequency_does_not_attain():
+    """The certificate's two sides: a value attained away from the peak fails the upper-bound
+    (Hamiltonian) test; a value its frequency does not attain fails the lower-bound (LU) test."""
+    # resonances at 1 rad/s (peak 25) and 10 rad/s (peak 5)
+    sys = control.ss(control.tf([1.0], [1.0, 0.04, 1.0]) + control.tf([10.0], [1.0, 0.4, 100.0]))
+    A, B, C, D = balanced_arrays(sys)
+    norm, w_norm = hinf_norm(sys)
+    accepted = _checked_peak(A, B, C, D, norm, w_norm, **PEAK_CHECK)
+    assert accepted is not None and accepted[0] == pytest.approx(norm, rel=1e-8)
+    w_low = 10.0        # sigma_max there, ~5, is attained but far below the norm, ~25
+    local = float(np.linalg.svd(freqresp(sys, [w_low], method="lu")[0], compute_uv=False)[0])
+    assert local < 0.5 * norm
+    assert _checked_peak(A, B, C, D, local, w_low, **PEAK_CHECK) is None
+    assert _checked_peak(A, B, C, D, norm * (1 + 1e-4), w_norm, **PEAK_CHECK) is None
+    assert _checked_peak(A, B, C, D, norm, float("inf"), **PEAK_CHECK) is None
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 16), ny=st.integers(1, 3), nu=st.integers(1, 3),
+       fraction=st.floats(0.0, 1.0))
+def test_checked_peak_accepts_only_claims_at_the_norm(seed, n, ny, nu, fraction):
+    """Whatever frequency a claim is made at (its attained value, as ab13dd's would be), an
+    accepted claim is the grid-guarded norm: the upper-bound test never passes a low claim."""
+    np.random.seed(seed)
+    sys = random_stable_system(seed, n, ny, nu)
+    norm, w_norm = hinf_norm(sys)
+    poles = np.linalg.eigvals(sys.A)
+    w_claim = fraction * 2.0 * np.max(np.abs(poles))
+    claim = float(np.linalg.svd(freqresp(sys, [w_claim], method="lu")[0], compute_uv=False)[0])
+    accepted = _checked_peak(*balanced_arrays(sys), claim, w_claim, **PEAK_CHECK)
+    if accepted is not None:
+        assert accepted[0] == pytest.approx(norm, rel=max(1e-7, agreement_tolerance(sys)))
+    if np.isfinite(w_norm):
+        assert _checked_peak(*balanced_arrays(sys), norm, w_norm, **PEAK_CHECK) is not None
 
 
 def test_cross_checked_norms_fall_back_per_subsystem():

@@ -17,6 +17,7 @@ from __future__ import annotations
 import control
 import numpy as np
 import scipy.linalg as la
+from scipy.linalg.lapack import dgebal as _dgebal
 
 from robustfdi.errors import InputError
 
@@ -44,7 +45,11 @@ def balanced_realization(A, B, C):
     """
     if A.shape[0] == 0:
         return A, B, C
-    A_bal, (scale, _) = la.matrix_balance(A, permute=False, separate=True)
+    # LAPACK dgebal itself: scipy's matrix_balance(permute=False) returns the same scaled
+    # matrix and scaling through more wrapper code than the balancing of a small A costs
+    A_bal, _, _, scale, info = _dgebal(A, scale=1, permute=0)
+    if info < 0:
+        raise InputError(f"dgebal rejected argument {-info} while balancing A")
     return A_bal, B / scale[:, None], C * scale[None, :]
 
 

@@ -69,16 +69,15 @@ def _starting_frequencies(poles: np.ndarray) -> np.ndarray:
 
 def _hamiltonian_eigenvalues(A, B, C, D, gamma):
     """Eigenvalues of the Hamiltonian of :func:`_imaginary_axis_frequencies` at gamma."""
-    nu, ny = B.shape[1], C.shape[0]
+    n, nu, ny = A.shape[0], B.shape[1], C.shape[0]
     R = D.T @ D - gamma**2 * np.eye(nu)
     S = D @ D.T - gamma**2 * np.eye(ny)
-    Rinv_DtC = np.linalg.solve(R, D.T @ C)
-    Rinv_Bt = np.linalg.solve(R, B.T)
-    F = A - B @ Rinv_DtC
-    H = np.block([
-        [F, -gamma * B @ Rinv_Bt],
-        [gamma * C.T @ np.linalg.solve(S, C), -F.T],
-    ])
+    Rinv_DtC_Bt = np.linalg.solve(R, np.hstack([D.T @ C, B.T]))     # [R^-1 D'C, R^-1 B']
+    F = A - B @ Rinv_DtC_Bt[:, :n]
+    # assembled in place: np.block costs a sizeable part of the eigenvalues at n = 26
+    H = np.empty((2 * n, 2 * n))
+    H[:n, :n], H[:n, n:] = F, -gamma * B @ Rinv_DtC_Bt[:, n:]
+    H[n:, :n], H[n:, n:] = gamma * C.T @ np.linalg.solve(S, C), -F.T
     return np.linalg.eigvals(H)
 
 
@@ -406,7 +405,9 @@ def cross_checked_hinf_norms(sys, channels, *, rtol: float = 1e-8, axis_tol: flo
     if poles is None:
         poles = np.linalg.eigvals(A)
     Ab, Bb, Cb = _balanced(A, B, C)
-    trusted = not (np.any(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles))) or np.linalg.cond(Ab) > max_cond)
+    singular_values = np.linalg.svd(Ab, compute_uv=False)      # cond(Ab) as np.linalg.cond forms it
+    trusted = not (np.any(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles)))
+                   or singular_values[0] > max_cond * singular_values[-1])
     results = []
     for rows, columns in channels:
         Bs, Cs, Ds = B[:, columns], C[rows], D[rows][:, columns]
@@ -430,6 +431,29 @@ def _ab13dd_cross_checked(A, B, C, D, Ab, Bb, Cb, *, rtol, axis_tol, agree_tol, 
                                                       tol=rtol))
     except (slycot.exceptions.SlycotError, ValueError, ArithmeticError):
         return None
+    return _checked_peak(Ab, Bb, Cb, D, value, w0, rtol=rtol, axis_tol=axis_tol, agree_tol=agree_tol,
+                         near_axis_tol=near_axis_tol)
+
+
+def _checked_peak(Ab, Bb, Cb, D, value, w0, *, rtol, axis_tol, agree_tol, near_axis_tol):
+    """(peak, frequency) of the stable system (Ab, Bb, Cb, D) (balanced) from a claimed peak
+    ``value`` at ``w0`` (slycot ab13dd's), if the claim passes a two-sided check; else None.
+
+    Lower bound: sigma_max(G(j w0)) by an LU solve, a value attained, must agree with
+    ``value`` to ``agree_tol`` (relative), and w0 must be finite with value above
+    sigma_max(D).  Upper bound (bounded real lemma; Boyd, Balakrishnan & Kabamba 1989): for
+    a stable A and gamma > sigma_max(D), ||G||_inf < gamma exactly when the Hamiltonian of
+    :func:`_imaginary_axis_frequencies` at gamma has no imaginary eigenvalue.  It is tested
+    at gamma = (1 + 2 rtol) start, start the larger of the LU values at w0 and at w = 0
+    (:func:`_bruinsma_steinbuch`, which rises where crossings are found): a rise of more
+    than ``agree_tol`` rejects the claim (ab13dd missed a higher peak).  Imaginary
+    eigenvalues that rounding pushed off the axis are caught by evaluating sigma_max (LU)
+    at |Im lambda| of every eigenvalue with |Re lambda| <= near_axis_tol |lambda| at the
+    final level: one above the peak (1 + agree_tol) rejects the claim too.  On acceptance
+    the norm lies in [peak, (1 + 2 rtol) peak], peak a value attained at the returned
+    frequency; on a well-placed claim the check costs one Hamiltonian eigenvalue problem
+    and a few LU solves.
+    """
     sigma_d = float(np.linalg.norm(D, 2)) if D.size else 0.0
     if not (np.isfinite(w0) and np.isfinite(value)) or value <= sigma_d:
         return None
@@ -495,11 +519,15 @@ def lft_lower(P, K, nmeas: int, ncon: int):
     loop = np.eye(ncon) - Dk @ D22
     if np.linalg.cond(loop) > 1e12:
         raise InputError("the loop is ill posed: I - DK D22 is singular")
-    # u = M (DK C2 x + CK xK + DK D21 w), M = (I - DK D22)^-1
-    Mu_x, Mu_xk, Mu_w = (np.linalg.solve(loop, X) for X in (Dk @ C2, Ck, Dk @ D21))
+    # u = M (DK C2 x + CK xK + DK D21 w), M = (I - DK D22)^-1, one solve for the three
+    n, nk = A.shape[0], Ak.shape[0]
+    Mu = np.linalg.solve(loop, np.hstack([Dk @ C2, Ck, Dk @ D21]))
+    Mu_x, Mu_xk, Mu_w = Mu[:, :n], Mu[:, n:n + nk], Mu[:, n + nk:]
     # y = C2 x + D21 w + D22 u
     Y_x, Y_xk, Y_w = C2 + D22 @ Mu_x, D22 @ Mu_xk, D21 + D22 @ Mu_w
-    Acl = np.block([[A + B2 @ Mu_x, B2 @ Mu_xk], [Bk @ Y_x, Ak + Bk @ Y_xk]])
+    # assembled in place (np.block costs as much as the rest of the LFT here)
+    Acl = np.empty((n + nk, n + nk))
+    Acl[:n, :n], Acl[:n, n:], Acl[n:, :n], Acl[n:, n:] = A + B2 @ Mu_x, B2 @ Mu_xk, Bk @ Y_x, Ak + Bk @ Y_xk
     Bcl = np.vstack([B1 + B2 @ Mu_w, Bk @ Y_w])
     Ccl = np.hstack([C1 + D12 @ Mu_x, D12 @ Mu_xk])
     Dcl = D11 + D12 @ Mu_w
