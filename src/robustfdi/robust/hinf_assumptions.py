@@ -20,6 +20,7 @@ import control
 import numpy as np
 
 from robustfdi.errors import DetectabilityError, InputError, RankConditionError, StabilizabilityError
+from robustfdi.robust.hinf_lapack import eigvals
 
 __all__ = ["partition_plant", "check_assumptions"]
 
@@ -54,15 +55,21 @@ def _uncontrollable_modes(A, B, eigenvalues, rank_tol):
         return []
     n = A.shape[0]
     AB = np.hstack([A, B])
-    # numpy's SVD without vectors (norm(AB, 2) takes the same values through more wrappers;
-    # scipy's wrapper costs more than the factorization at these sizes); a real mode's
-    # pencil in real arithmetic
-    scale = max(1.0, float(np.linalg.svd(AB, compute_uv=False)[0]))
+    # ||[A, B]||_2 <= ||[A, B]||_F: a pencil whose smallest singular value clears
+    # rank_tol max(1, ||[A, B]||_F) is controllable at lambda whatever the 2-norm, which
+    # is then only computed (numpy's SVD without vectors) for a pencil below that bound
+    frobenius_scale = max(1.0, float(np.sqrt(np.sum(AB * AB))))
+    scale = None
     uncontrollable = []
     for lam in eigenvalues:
-        pencil = AB.astype(complex) if lam.imag else AB.copy()
+        pencil = AB.astype(complex) if lam.imag else AB.copy()   # a real mode's pencil in real arithmetic
         pencil[np.arange(n), np.arange(n)] -= lam if lam.imag else lam.real
-        if np.linalg.svd(pencil, compute_uv=False)[-1] <= rank_tol * scale:
+        smallest = np.linalg.svd(pencil, compute_uv=False)[-1]
+        if smallest > rank_tol * frobenius_scale:
+            continue
+        if scale is None:
+            scale = max(1.0, float(np.linalg.svd(AB, compute_uv=False)[0]))
+        if smallest <= rank_tol * scale:
             uncontrollable.append(lam)
     return uncontrollable
 
@@ -77,7 +84,7 @@ def _on_axis(eigenvalues, axis_tol):
 
 def check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, rank_tol, axis_tol):
     """Raise the named error of the first violated standing assumption (ZDG section 17.1)."""
-    eig_A = np.linalg.eigvals(A)
+    eig_A = eigvals(A)
     for lam in _uncontrollable_modes(A, B2, _unstable(eig_A, axis_tol), rank_tol):
         raise StabilizabilityError(f"(A, B2) is not stabilizable: mode {_format_mode(lam)} is uncontrollable")
     for lam in _uncontrollable_modes(A.T, C2.T, _unstable(eig_A, axis_tol), rank_tol):
@@ -102,13 +109,13 @@ def check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, rank_tol, axis_tol):
     m2, p2 = D12.shape[1], D21.shape[0]
     A_z = A - B2 @ (V12t.T @ ((U12[:, :m2].T @ C1) / s12[:, None]))
     C_z = U12[:, m2:].T @ C1
-    for lam in _uncontrollable_modes(A_z.T, C_z.T, _on_axis(np.linalg.eigvals(A_z), axis_tol), rank_tol):
+    for lam in _uncontrollable_modes(A_z.T, C_z.T, _on_axis(eigvals(A_z), axis_tol), rank_tol):
         raise RankConditionError(
             f"[A - jwI, B2; C1, D12] loses column rank at w = {abs(lam.imag):.6g} rad/s "
             f"(invariant zero {_format_mode(lam)} on the imaginary axis)")
     A_y = A - ((B1 @ V21[:p2].T) / s21[None, :]) @ U21.T @ C2
     B_y = B1 @ V21[p2:].T
-    for lam in _uncontrollable_modes(A_y, B_y, _on_axis(np.linalg.eigvals(A_y), axis_tol), rank_tol):
+    for lam in _uncontrollable_modes(A_y, B_y, _on_axis(eigvals(A_y), axis_tol), rank_tol):
         raise RankConditionError(
             f"[A - jwI, B1; C2, D21] loses row rank at w = {abs(lam.imag):.6g} rad/s "
             f"(invariant zero {_format_mode(lam)} on the imaginary axis)")

@@ -15,6 +15,7 @@ import control
 import numpy as np
 
 from robustfdi.errors import VerificationError
+from robustfdi.robust.hinf_lapack import eigvals
 from robustfdi.robust.norms import cross_checked_hinf_norm, lft_lower, lft_lower_response
 
 __all__ = ["HinfResult", "certify"]
@@ -70,7 +71,7 @@ def certify(P, K, nmeas, ncon, gamma, gamma_infeasible, rtol, axis_tol, history)
     responses of P and K (:func:`robustfdi.robust.norms.lft_lower_response`).
     """
     closed = lft_lower(P, K, nmeas, ncon)
-    poles = np.linalg.eigvals(closed.A)
+    poles = eigvals(np.asarray(closed.A, dtype=float))
     abscissa = float(np.max(poles.real))
     if np.any(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles))):
         raise VerificationError(f"closed loop at gamma = {gamma:.6g} is not stable "

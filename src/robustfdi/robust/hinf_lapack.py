@@ -5,7 +5,7 @@ microseconds a call) comparable to the factorization of a 13 x 13 matrix, and on
 trial of :func:`robustfdi.robust.hinf.hinfsyn` makes a dozen such calls (and the
 Levenberg-Marquardt steps of the D-scale fits in :mod:`robustfdi.robust.dscale`, a 9 x 9
 solve each, thousands per D-K run).  These call
-``scipy.linalg.lapack`` (dgesv, dsyevd) on real float64 arrays and fail as
+``scipy.linalg.lapack`` (dgesv, dsyevd, dgeev) on real float64 arrays and fail as
 ``numpy.linalg`` does: ``numpy.linalg.LinAlgError`` where LAPACK reports a singular
 matrix or no convergence.
 """
@@ -13,9 +13,9 @@ matrix or no convergence.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg.lapack import dgesv, dsyevd
+from scipy.linalg.lapack import dgeev, dgesv, dsyevd
 
-__all__ = ["solve", "eigvalsh", "eigh"]
+__all__ = ["solve", "eigvals", "eigvalsh", "eigh"]
 
 
 def solve(A, B):
@@ -26,6 +26,17 @@ def solve(A, B):
     if info > 0:
         raise np.linalg.LinAlgError("Singular matrix")
     return X
+
+
+def eigvals(A):
+    """Eigenvalues (complex) of the real square A: dgeev without eigenvectors, the values and
+    order of ``np.linalg.eigvals``."""
+    if A.shape[0] == 0:
+        return np.zeros(0, dtype=complex)
+    real, imag, _, _, info = dgeev(A, compute_vl=0, compute_vr=0)
+    if info > 0:
+        raise np.linalg.LinAlgError("Eigenvalues did not converge")
+    return real + 1j * imag
 
 
 def eigvalsh(S):

@@ -20,6 +20,8 @@ from robustfdi.robust.hinf_lapack import eigh, eigvalsh, solve
 
 __all__ = ["RiccatiFailure", "near_axis_frequency", "stabilizing_solution"]
 
+_TINY, _EPS = np.finfo(float).tiny, np.finfo(float).eps      # looked up once: each lookup costs microseconds
+
 
 class RiccatiFailure(Exception):
     """The Hamiltonian has no acceptable stabilizing solution; the message says which check failed."""
@@ -95,7 +97,7 @@ def _riccati_residual(X, F, G, Q, H_norm=0.0, good_enough=0.0):
     absX, absF, absG, absQ = np.abs(X), np.abs(F), np.abs(G), np.abs(Q)
     h_norm = _norm1(absF) + _norm1(absQ), _norm1(absG) + absF.sum(axis=1).max()
     size = 2.0 * _norm1(absX @ absF) + _norm1(absX @ absG @ absX) + _norm1(absQ) + max(h_norm)
-    return residual_norm / max(size, np.finfo(float).tiny), residual
+    return residual_norm / max(size, _TINY), residual
 
 
 def _norm1(M):
@@ -125,7 +127,7 @@ def stabilizing_solution(H, name, *, axis_tol, basis_cond_tol, residual_tol, res
     Z, eigenvalues, sdim = _ordered_schur(H, name)
     magnitudes = np.abs(eigenvalues)
     if damping is not None:
-        damping.append(float(np.min(np.abs(eigenvalues.real) / np.maximum(magnitudes, np.finfo(float).tiny))))
+        damping.append(float(np.min(np.abs(eigenvalues.real) / np.maximum(magnitudes, _TINY))))
     omega = near_axis_frequency(eigenvalues, axis_tol)
     if omega is not None:
         raise RiccatiFailure(f"{name}: Hamiltonian has an imaginary-axis eigenvalue (w = {omega:.4g} rad/s)")
@@ -150,8 +152,8 @@ def stabilizing_solution(H, name, *, axis_tol, basis_cond_tol, residual_tol, res
     # A weight pole at -1e-6 beside dynamics at 1e2 gives kappa ~ 1e8, and no double-
     # precision X has a relative residual below about eps kappa.
     H_norm = _norm1(np.abs(H))
-    kappa = H_norm / max(-2.0 * eigenvalues.real[:n].max(), np.finfo(float).tiny)
-    allowed = max(residual_tol, residual_cond_tol * np.finfo(float).eps * kappa)
+    kappa = H_norm / max(-2.0 * eigenvalues.real[:n].max(), _TINY)
+    allowed = max(residual_tol, residual_cond_tol * _EPS * kappa)
     relative, residual = _riccati_residual(X, F, G, Q, H_norm, allowed)
     for _ in range(newton_steps):
         if relative <= allowed:

@@ -6,7 +6,8 @@
   Boyd, Balakrishnan & Kabamba (1989) in the quadratically convergent form of
   Bruinsma & Steinbuch (1990), "A fast algorithm to compute the H-infinity norm
   of a transfer function matrix", Systems & Control Letters 14.  It shares no
-  code with :mod:`robustfdi.robust.hinf`, so it can certify that module's results.
+  code with :mod:`robustfdi.robust.hinf` (beyond the LAPACK call for eigenvalues of
+  :mod:`robustfdi.robust.hinf_lapack`), so it can certify that module's results.
 * :func:`lft_lower` forms the closed loop ``F_l(P, K)`` with ``u = K y``
   (positive feedback, the paper's eq. 13).
 
@@ -20,6 +21,7 @@ import control
 import numpy as np
 
 from robustfdi.errors import ConvergenceError, InputError
+from robustfdi.robust.hinf_lapack import eigvals
 from robustfdi.robust.frequency_response import (  # noqa: F401  (freqresp: re-exported)
     balanced_realization as _balanced,
     estimated_response,
@@ -78,7 +80,9 @@ def _hamiltonian_eigenvalues(A, B, C, D, gamma):
     H = np.empty((2 * n, 2 * n))
     H[:n, :n], H[:n, n:] = F, -gamma * B @ Rinv_DtC_Bt[:, n:]
     H[n:, :n], H[n:, n:] = gamma * C.T @ np.linalg.solve(S, C), -F.T
-    return np.linalg.eigvals(H)
+    # LAPACK dgeev as np.linalg.eigvals calls it (the same values), without numpy's
+    # wrapper, which costs a fifth of the eigenvalues at n = 26
+    return eigvals(H)
 
 
 def _imaginary_axis_frequencies(A, B, C, D, gamma, axis_tol, spectrum=None):
@@ -454,7 +458,8 @@ def _checked_peak(Ab, Bb, Cb, D, value, w0, *, rtol, axis_tol, agree_tol, near_a
     frequency; on a well-placed claim the check costs one Hamiltonian eigenvalue problem
     and a few LU solves.
     """
-    sigma_d = float(np.linalg.norm(D, 2)) if D.size else 0.0
+    # sigma_max(D) as np.linalg.norm(D, 2) forms it, without its dispatch
+    sigma_d = float(np.linalg.svd(D, compute_uv=False)[0]) if D.size else 0.0
     if not (np.isfinite(w0) and np.isfinite(value)) or value <= sigma_d:
         return None
     starts = np.array([w0, 0.0])
