@@ -176,7 +176,8 @@ def profile_phases(name, P, nmeas, ncon, repeats):
     from robustfdi.robust.hinf_gamma_search import narrow_bracket
     from robustfdi.robust.hinf_normalization import balance, normalize, restore_controller
     from robustfdi.robust.hinf_riccati import stabilizing_solution
-    from robustfdi.robust.norms import cross_checked_hinf_norm, lft_lower_response
+    from robustfdi.robust.frequency_response import balanced_realization
+    from robustfdi.robust.norms import _checked_peak, cross_checked_hinf_norm, lft_lower_response
 
     result = hinfsyn(P, nmeas, ncon, rtol=RTOL)
     search = _prepare(P, nmeas, ncon, None, 200)
@@ -203,6 +204,20 @@ def profile_phases(name, P, nmeas, ncon, repeats):
 
     closed = lft_lower(P, result.K, nmeas, ncon)
     poles = np.linalg.eigvals(closed.A)          # certify hands the stability check's poles on
+    arrays = [np.asarray(M, dtype=float) for M in (closed.A, closed.B, closed.C, closed.D)]
+
+    def ab13dd():           # the call of norms.cross_checked_hinf_norm
+        import slycot
+        A_cl, B_cl, C_cl, D_cl = arrays
+        n, m, p = A_cl.shape[0], B_cl.shape[1], C_cl.shape[0]
+        return slycot.ab13dd("C", "I", "N", "D", n, m, p, A_cl, np.eye(n), B_cl, C_cl, D_cl, tol=1e-8)
+
+    claim = [float(v) for v in ab13dd()]
+    balanced = (*balanced_realization(*arrays[:3]), arrays[3])
+
+    def check_peak():
+        return _checked_peak(*balanced, *claim, rtol=1e-8, axis_tol=1e-7, agree_tol=1e-6, near_axis_tol=1e-3)
+
     phases = [
         ("preparation: partition and standing assumptions",
          lambda: check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, tol.rank_tol, tol.axis_tol)),
@@ -219,7 +234,8 @@ def profile_phases(name, P, nmeas, ncon, repeats):
         ("certificate: closed-loop stability (eigenvalues)", lambda: np.linalg.eigvals(closed.A)),
         (f"certificate: cross-checked H-inf norm ({closed.nstates} states)",
          lambda: cross_checked_hinf_norm(closed, poles=poles)),
-        ("    of which slycot ab13dd", lambda: control.linfnorm(closed)),
+        ("    of which slycot ab13dd", ab13dd),
+        ("    of which the check of its peak (LU there, one Hamiltonian)", check_peak),
         ("certificate: spread at the peak (LFT of P and K responses)",
          lambda: lft_lower_response(P, result.K, nmeas, ncon, [result.peak_frequency])),
         ("  (grid-guarded hinf_norm, the fallback; not in the total)", lambda: hinf_norm(closed)),
