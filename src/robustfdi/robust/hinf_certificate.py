@@ -69,6 +69,17 @@ def certify(P, K, nmeas, ncon, gamma, gamma_infeasible, rtol, axis_tol, history)
     recomputing them) and ``spread`` its difference from a second evaluation at the
     peak that never forms the closed loop's realization: the lower LFT of the LU
     responses of P and K (:func:`robustfdi.robust.norms.lft_lower_response`).
+
+    ``achieved`` is two-sided (norms' tolerances: rtol 1e-8, agree_tol 1e-6): slycot
+    ab13dd claims a peak nu at w0; sigma_max(F_l(P, K)(j w0)) by an LU solve of the
+    balanced closed loop, a value attained and so a lower bound of the norm, must agree
+    with nu to 1e-6; the closed loop's Hamiltonian at (1 + 2e-8) times that value must
+    have no imaginary-axis eigenvalue (bounded real lemma: then it bounds the norm from
+    above), with LU checks where rounding may have pushed one off the axis
+    (:func:`robustfdi.robust.norms._checked_peak`).  Where ab13dd fails, the two
+    disagree, or the balanced closed-loop A has cond > 1e9, the grid-guarded
+    Bruinsma-Steinbuch iteration :func:`robustfdi.robust.norms.hinf_norm` decides instead.
+    None of it shares code with the synthesis beyond LAPACK calls.
     """
     closed = lft_lower(P, K, nmeas, ncon)
     poles = eigvals(np.asarray(closed.A, dtype=float))

@@ -167,10 +167,10 @@ def narrow_bracket(search: GammaSearch, low, high, width):
                 # it: no information, so bisect instead of creeping along that end
                 trial = float(np.sqrt(low * high)) if low > 0 else 0.5 * high
             else:
-                estimate = float(np.clip(estimate, lower, upper))
+                estimate = min(max(float(estimate), lower), upper)   # np.clip's value on scalars, cheaper
                 trial = estimate * (1.0 - width / 3.0 if last_feasible else 1.0 + width / 3.0)
                 guard = 0.125 * width * low
-                trial = float(np.clip(trial, low + guard, high - guard))
+                trial = min(max(trial, low + guard), high - guard)
         feasible = search.attempt(trial) is not None
         same_side = same_side + 1 if feasible == last_feasible else 1
         last_feasible = feasible
