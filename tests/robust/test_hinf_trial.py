@@ -15,7 +15,7 @@ from hypothesis import given, settings, strategies as st
 
 from robustfdi.robust.hinf import _prepare
 from robustfdi.robust.hinf_feasibility import HamiltonianPair
-from robustfdi.robust.hinf_lapack import eigh, eigvalsh, solve
+from robustfdi.robust.hinf_lapack import eigh, eigvals, eigvalsh, solve
 from robustfdi.robust.hinf_riccati import RiccatiFailure, _ordered_schur
 
 from test_hinf import random_test_plant
@@ -92,3 +92,16 @@ def test_direct_lapack_calls_match_numpy():
     with pytest.raises(np.linalg.LinAlgError):
         solve(np.array([[1.0, 2.0], [2.0, 4.0]]), np.ones((2, 1)))
     assert solve(np.zeros((0, 0)), np.zeros((0, 3))).shape == (0, 3)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 30), symmetric=st.booleans())
+def test_direct_eigenvalues_are_numpys_to_the_bit(seed, n, symmetric):
+    """hinf_lapack.eigvals (dgeev, no eigenvectors) returns np.linalg.eigvals' values in its order,
+    so the stability and axis verdicts built on it are those of numpy's."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n)) * 10.0 ** rng.uniform(-4, 4, (n, 1))
+    if symmetric:
+        A = A + A.T                 # real spectrum: numpy returns it as a real array
+    np.testing.assert_array_equal(eigvals(A), np.linalg.eigvals(A).astype(complex))
+    assert eigvals(np.zeros((0, 0))).shape == (0,)
