@@ -105,3 +105,6 @@ def test_direct_eigenvalues_are_numpys_to_the_bit(seed, n, symmetric):
         A = A + A.T                 # real spectrum: numpy returns it as a real array
     np.testing.assert_array_equal(eigvals(A), np.linalg.eigvals(A).astype(complex))
     assert eigvals(np.zeros((0, 0))).shape == (0,)
+    A[0, 0] = np.nan
+    with pytest.raises(np.linalg.LinAlgError):
+        eigvals(A)

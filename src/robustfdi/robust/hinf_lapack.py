@@ -30,9 +30,11 @@ def solve(A, B):
 
 def eigvals(A):
     """Eigenvalues (complex) of the real square A: dgeev without eigenvectors, the values and
-    order of ``np.linalg.eigvals``."""
+    order of ``np.linalg.eigvals``, and its LinAlgError on non-finite entries."""
     if A.shape[0] == 0:
         return np.zeros(0, dtype=complex)
+    if not np.isfinite(A).all():
+        raise np.linalg.LinAlgError("Array must not contain infs or NaNs")
     real, imag, _, _, info = dgeev(A, compute_vl=0, compute_vr=0)
     if info > 0:
         raise np.linalg.LinAlgError("Eigenvalues did not converge")
