@@ -23,7 +23,7 @@ from robustfdi.robust.mu_lower import complex_power_iteration, leading_singular
 from robustfdi.robust.mu_lower_certificate import certified_lower
 from robustfdi.robust.mu_lower_mixed import mixed_lower_bound
 from robustfdi.robust.mu_structure import BlockStructure
-from robustfdi.robust.mu_scaling import DScaling, GScaling, osborne_start, perron_start
+from robustfdi.robust.mu_scaling import DScaling, GScaling, diagonally_scaled, osborne_start, perron_start
 from robustfdi.robust.mu_upper import minimize_dscaled_norm, subspace_candidate
 from robustfdi.robust.mu_upper_mixed import dg_matrix, minimize_dg_bound, ynd_certificate
 
@@ -151,7 +151,10 @@ def _subspace_lower(st, M, Dl, Dr, reuse=None):
     upper bound at these scalings.  ``reuse = (rows, σ̄, candidate)``: rows whose scalings
     and candidate were already evaluated (the start's certificate), taken as they are."""
     nw = M.shape[0]
-    rows = np.arange(nw) if reuse is None else np.setdiff1d(np.arange(nw), reuse[0])
+    todo = np.ones(nw, dtype=bool)
+    if reuse is not None:
+        todo[reuse[0]] = False
+    rows = np.flatnonzero(todo)
     sigma = np.empty(nw)
     parts = [np.zeros(nw), np.zeros((nw, st.n_out, st.n_in), dtype=complex), np.zeros(nw, dtype=complex),
              np.zeros((nw, st.n_in), dtype=complex), np.zeros((nw, st.n_out), dtype=complex)]
@@ -160,8 +163,13 @@ def _subspace_lower(st, M, Dl, Dr, reuse=None):
         for target, source in zip(parts, reuse[2]):
             target[kept] = source
     if rows.size:
-        A = Dl[rows] @ M[rows] @ np.linalg.inv(Dr[rows])
-        s, candidate = subspace_candidate(st, M[rows], A, Dl[rows], Dr[rows])
+        Dl, Dr = Dl[rows], Dr[rows]
+        if DScaling(st).scalar:         # diagonal scalings: elementwise, passed as diagonals
+            Dl, Dr = (np.diagonal(D, axis1=1, axis2=2).real for D in (Dl, Dr))
+            A = diagonally_scaled(M[rows], Dl, Dr)
+        else:
+            A = Dl @ M[rows] @ np.linalg.inv(Dr)
+        s, candidate = subspace_candidate(st, M[rows], A, Dl, Dr)
         sigma[rows] = s[:, 0]
         for target, source in zip(parts, candidate):
             target[rows] = source
@@ -266,7 +274,7 @@ def _bounds(st, Mb, *, upper_rtol, gap_rtol, lower_iterations, lower_starts, ver
         if changed.size:
             D_blocks = scaling.hermitian_blocks(x)
             Dl, Dr = st.assemble(D_blocks, "left"), st.assemble(D_blocks, "right")
-            kept = np.setdiff1d(np.arange(nw), changed)
+            kept = np.flatnonzero(~np.isin(np.arange(nw), changed))
             parts, upper = _subspace_lower(cst, Mb, Dl, Dr, (kept, upper[kept], tuple(p[kept] for p in parts)))
     G = (np.zeros((nw, st.n_in, st.n_in)), np.zeros((nw, st.n_in, st.n_out)),
          np.zeros((nw, st.n_out, st.n_out)))

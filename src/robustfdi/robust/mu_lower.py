@@ -103,10 +103,22 @@ def spectral_lower_bound(M: np.ndarray, Q: np.ndarray, *, real_eigenvalue: bool 
     return best, lam_best
 
 
-def _pauli_coefficients(H: np.ndarray):
-    """(h0, h) with H = h0 I + hx σx + hy σy + hz σz for Hermitian 2×2 H (batched)."""
-    h0 = 0.5 * np.real(H[:, 0, 0] + H[:, 1, 1])
-    h = np.stack([np.real(H[:, 0, 1]), -np.imag(H[:, 0, 1]), 0.5 * np.real(H[:, 0, 0] - H[:, 1, 1])], axis=1)
+def _block_grams(X: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Per block, the Gram matrix of the two columns of X (nw, n, 2) restricted to the
+    block's rows (blocks start at ``starts``), as (nw, b, 4) real parts
+    ``[|x₀|², |x₁|², Re x₀ᴴx₁, Im x₀ᴴx₁]``: all blocks in one reduction."""
+    x0, x1 = X[:, :, 0], X[:, :, 1]
+    cross = np.conj(x0) * x1
+    parts = np.stack([x0.real ** 2 + x0.imag ** 2, x1.real ** 2 + x1.imag ** 2, cross.real, cross.imag], axis=2)
+    return np.add.reduceat(parts, starts, axis=1)
+
+
+def _pauli_coefficients(structure: BlockStructure, U2: np.ndarray, V2: np.ndarray):
+    """(h0, h) (nw, b), (nw, b, 3) with H_i = h0_i I + h_i·(σx, σy, σz) for the Hermitian 2×2
+    ``H_i = U₂,iᴴU₂,i − V₂,iᴴV₂,i`` of every block i (batched)."""
+    H = _block_grams(U2, structure.in_starts) - _block_grams(V2, structure.out_starts)
+    h0 = 0.5 * (H[:, :, 0] + H[:, :, 1])
+    h = np.stack([H[:, :, 2], -H[:, :, 3], 0.5 * (H[:, :, 0] - H[:, :, 1])], axis=2)
     return h0, h
 
 
@@ -203,14 +215,7 @@ def double_sigma_candidate(structure: BlockStructure, U: np.ndarray, V: np.ndarr
     """The candidate vector pair (u, v) = (U₂α, V₂α) of :func:`singular_subspace_candidates`
     for a double σ̄, from the two leading singular vector pairs (U, V: (nw, ·, ≥ 2))."""
     U2, V2 = U[:, :, :2], V[:, :, :2]
-    h0, h = [], []
-    for blk in structure.blocks:
-        Ui, Vi = U2[:, blk.rows], V2[:, blk.cols]
-        H = np.einsum("kra,krb->kab", np.conj(Ui), Ui) - np.einsum("kra,krb->kab", np.conj(Vi), Vi)
-        a, b = _pauli_coefficients(H)
-        h0.append(a)
-        h.append(b)
-    h0, h = np.stack(h0, axis=1), np.stack(h, axis=1)
+    h0, h = _pauli_coefficients(structure, U2, V2)
     n = np.empty((h0.shape[0], 3))
     if len(structure) <= 3:
         scale = np.maximum(np.max(np.abs(h), axis=(1, 2)), np.max(np.abs(h0), axis=1))
@@ -384,36 +389,34 @@ _REFINE_STEPS = 2
 _REFINE_SHIFT = 1e-10
 
 
-def _refined_eigenvector(M, Q, x, lam):
-    """x after ``_REFINE_STEPS`` Rayleigh quotient iterations ``x ← (MQ − λ̃I)⁻¹x`` with
+def _rayleigh_step(MQ, x, lam):
+    """x after one Rayleigh quotient iteration step ``x ← (MQ − λ̃I)⁻¹x`` with
     λ̃ = λ(1 + _REFINE_SHIFT) (cubic convergence to the eigenpair nearest λ; Parlett, *The
     Symmetric Eigenvalue Problem*, sec. 4.6; used here for non-Hermitian MQ, where it
     converges quadratically); None if a shifted matrix is exactly singular; rows whose solve
     overflows keep their vector."""
-    MQ = M @ Q
-    eye = np.eye(MQ.shape[1])
-    for _ in range(_REFINE_STEPS):
-        shifted = MQ - (lam * (1.0 + _REFINE_SHIFT))[:, None, None] * eye
-        try:
-            with np.errstate(over="ignore", invalid="ignore"):
-                y = np.linalg.solve(shifted, x[:, :, None])[:, :, 0]
-        except np.linalg.LinAlgError:
-            return None
-        big = np.max(np.abs(y), axis=1)
-        usable = np.isfinite(big) & (big > 0)          # scaled first: |y| reaches 1e300 near λ
-        y = np.where(usable[:, None], y, x) / np.where(usable, big, 1.0)[:, None]
-        x = np.where(usable[:, None], _normalized(y), x)
-        lam = np.sum(np.conj(x) * _matvec(MQ, x), axis=1)
-    return x
+    shifted = MQ.copy()
+    diagonal = np.arange(MQ.shape[1])
+    shifted[:, diagonal, diagonal] -= (lam * (1.0 + _REFINE_SHIFT))[:, None]
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):
+            y = np.linalg.solve(shifted, x[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:
+        return None
+    big = np.max(np.abs(y), axis=1)
+    usable = np.isfinite(big) & (big > 0)          # scaled first: |y| reaches 1e300 near λ
+    y = np.where(usable[:, None], y, x) / np.where(usable, big, 1.0)[:, None]
+    return np.where(usable[:, None], _normalized(y), x)
 
 
 def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None, return_vectors=False):
     """(ρ-value, λ) per row, as :func:`spectral_lower_bound`: |λ| of an eigenvalue of MQ, the
     Rayleigh quotient of x where that is accurate (:func:`accurate_rayleigh`); where it is not,
-    of x refined by Rayleigh quotient iteration (:func:`_refined_eigenvector`) if that makes it
-    accurate without lowering |λ| (by more than 1e-9), else the largest |λ| from a dense
-    eigensolver (only on those rows).  With ``screen_rtol``, rows whose Rayleigh residual
-    exceeds ``screen_rtol·|λ|`` (x far from an eigenvector: the vectors that built Q are not
+    of x refined by up to ``_REFINE_STEPS`` Rayleigh quotient iteration steps
+    (:func:`_rayleigh_step`; a row leaves as soon as it is accurate) if that makes it accurate
+    without lowering |λ| (by more than 1e-9), else the largest |λ| from a dense eigensolver
+    (only on those rows).  With ``screen_rtol``, rows whose Rayleigh residual exceeds
+    ``screen_rtol·|λ|`` (x far from an eigenvector: the vectors that built Q are not
     aligned) skip all that and get value 0, λ = 0.  ``return_vectors``: also return the
     eigenvector estimates (refined where they were refined)."""
     lam, ok, res = accurate_rayleigh(M, Q, x, return_residual=True)
@@ -426,13 +429,22 @@ def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None
         rest &= ~far
     tried = np.flatnonzero(rest & (val > 0))
     if tried.size:
-        refined = _refined_eigenvector(M[tried], Q[tried], x[tried], lam[tried])
-        if refined is not None:
-            lam_r, good = accurate_rayleigh(M[tried], Q[tried], refined)
-            good &= np.abs(lam_r) >= val[tried] * (1.0 - 1e-9)
-            k = tried[good]
+        MQ, vectors, shift = M[tried] @ Q[tried], x[tried], lam[tried]
+        pending = np.arange(tried.size)           # positions in ``tried`` not yet accurate
+        for _ in range(_REFINE_STEPS):
+            refined = _rayleigh_step(MQ[pending], vectors[pending], shift[pending])
+            if refined is None:
+                break
+            rows = tried[pending]
+            lam_r, good = accurate_rayleigh(M[rows], Q[rows], refined)
+            good &= np.abs(lam_r) >= val[rows] * (1.0 - 1e-9)
+            k = rows[good]
             lam[k], val[k], x[k] = lam_r[good], np.abs(lam_r[good]), refined[good]
             rest[k] = False
+            vectors[pending], shift[pending] = refined, lam_r
+            pending = pending[~good]
+            if pending.size == 0:
+                break
     rest = np.flatnonzero(rest)
     if rest.size:
         val[rest], lam[rest] = spectral_lower_bound(M[rest], Q[rest])

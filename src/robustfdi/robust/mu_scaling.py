@@ -17,7 +17,7 @@ import numpy as np
 
 from robustfdi.robust.mu_structure import REAL_SCALAR, BlockStructure
 
-__all__ = ["DScaling", "GScaling", "perron_start", "osborne_start"]
+__all__ = ["DScaling", "GScaling", "perron_start", "osborne_start", "diagonally_scaled"]
 
 
 @dataclass
@@ -50,8 +50,7 @@ class DScaling:
     def scaled(self, M: np.ndarray, x: np.ndarray) -> np.ndarray:
         """D_L M D_R⁻¹ for each row of x."""
         if self.scalar:
-            dl, dr = self.diagonals(x)
-            return dl[:, :, None] * M / dr[:, None, :]
+            return diagonally_scaled(M, *self.diagonals(x))
         parts = self.blocks_of(x)
         st = self.structure
         return st.assemble(parts, "left") @ M @ st.assemble(self.inverse_blocks(parts), "right")
@@ -126,6 +125,11 @@ class DScaling:
             else:
                 x[:, p] = np.log(col)
         return x
+
+
+def diagonally_scaled(M: np.ndarray, d_left: np.ndarray, d_right: np.ndarray) -> np.ndarray:
+    """diag(d_left) M diag(d_right)⁻¹ per row, elementwise (d_left (nw, ΣC), d_right (nw, ΣR))."""
+    return d_left[:, :, None] * M / d_right[:, None, :]
 
 
 def perron_start(structure: BlockStructure, M: np.ndarray, *, regularization: float = 1e-6) -> np.ndarray:

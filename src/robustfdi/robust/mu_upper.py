@@ -105,7 +105,10 @@ _NEARLY_CERTIFIED = 1e-9
 
 
 def left_solve(D_left: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """D_L⁻¹u per row: an elementwise division where every D_L is diagonal."""
+    """D_L⁻¹u per row: an elementwise division where every D_L is diagonal (``D_left`` given
+    as the diagonals (nw, ΣC), or as matrices (nw, ΣC, ΣC) that all are)."""
+    if D_left.ndim == 2:
+        return u / D_left
     diagonal = np.diagonal(D_left, axis1=1, axis2=2)
     if np.array_equal(D_left, diagonal[:, :, None] * np.eye(D_left.shape[1])):
         return u / diagonal
@@ -121,7 +124,8 @@ def subspace_candidate(structure: BlockStructure, M: np.ndarray, A: np.ndarray, 
     Returns ``(σ, (value, Q, λ, b, w))``: all singular values of A (descending; σ̄ is the upper
     bound at these scalings) and, per row, ``value = |λ|`` with λ an eigenvalue of MQ
     (:func:`eigen_score` from the eigenvector estimate ``b = D_L⁻¹u``, returned refined), and
-    ``w = D_R v`` (with b, a power-iteration start).  ``screen_rtol`` and ``double_rtol`` are
+    ``w = D_R v`` (with b, a power-iteration start).  Diagonal scalings may be given as their
+    diagonals, ``D_left`` (nw, ΣC) and ``D_right`` (nw, ΣR).  ``screen_rtol`` and ``double_rtol`` are
     passed on (a screened candidate scores 0); every value is a lower bound of μ."""
     s, U, V = leading_singular(A)
     nw = M.shape[0]
@@ -137,7 +141,7 @@ def subspace_candidate(structure: BlockStructure, M: np.ndarray, A: np.ndarray, 
         better = val > best[rows]
         k = rows[better]
         best[k], Q_best[k], lam_best[k], b_best[k] = val[better], Q[better], lam[better], b[better]
-        w_best[k] = np.einsum("kij,kj->ki", D_right[k], v[better])
+        w_best[k] = D_right[k] * v[better] if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right[k], v[better])
         return np.maximum(val, best[rows])
 
     staged_candidates(structure, U, V, s, score, double_rtol=double_rtol)
@@ -165,9 +169,13 @@ def minimize_dscaled_norm(structure: BlockStructure, M: np.ndarray, x0: np.ndarr
     scaling = DScaling(structure)
 
     def certified(idx, xs):
-        parts = scaling.blocks_of(xs)
-        D_left, D_right = structure.assemble(parts, "left"), structure.assemble(parts, "right")
-        A = D_left @ M[idx] @ structure.assemble(scaling.inverse_blocks(parts), "right")
+        if scaling.scalar:
+            D_left, D_right = scaling.diagonals(xs)
+            A = scaling.scaled(M[idx], xs)
+        else:
+            parts = scaling.blocks_of(xs)
+            D_left, D_right = structure.assemble(parts, "left"), structure.assemble(parts, "right")
+            A = D_left @ M[idx] @ structure.assemble(scaling.inverse_blocks(parts), "right")
         if gap_rtol is None:
             return np.zeros(idx.size, dtype=bool), np.linalg.svd(A, compute_uv=False)[:, 0], None
         s, candidate = subspace_candidate(structure, M[idx], A, D_left, D_right, screen_rtol=_GAP_SCREEN_RTOL,
