@@ -22,7 +22,7 @@ import numpy as np
 from robustfdi.robust.mu_structure import BlockStructure
 
 __all__ = ["structured_unitary", "complex_power_iteration", "spectral_lower_bound", "singular_subspace_candidates",
-           "block_norms", "rayleigh_eigenpair", "accurate_rayleigh", "eigen_score", "leading_singular",
+           "block_norms", "rayleigh_eigenpair", "accurate_rayleigh", "eigen_score", "leading_singular", "gram_eigh",
            "staged_candidates"]
 
 _TINY = 1e-300
@@ -77,7 +77,8 @@ def structured_unitary(structure: BlockStructure, b: np.ndarray, w: np.ndarray) 
     st = structure
     bh = _unit_blocks(b, block_norms(b, st.in_starts, st.in_block), st.in_starts, st.in_block, st.full)
     wh = _unit_blocks(w, block_norms(w, st.out_starts, st.out_block), st.out_starts, st.out_block, st.full)
-    Q = (wh[:, :, None] * np.conj(bh)[:, None, :]) * st.full_mask
+    Q = wh[:, :, None] * np.conj(bh)[:, None, :]
+    np.multiply(Q, st.full_mask, out=Q)
     if not np.all(st.full):
         Q += _repeated_phases(st, b, w)[:, st.out_block][:, :, None] * st.repeated_pairs
     return Q
@@ -259,16 +260,24 @@ def _has_double_candidate(structure, U, V) -> bool:
     return U.shape[2] >= 2 and V.shape[2] >= 2 and len(structure) >= 2
 
 
-def leading_singular(A: np.ndarray, count: int = 2):
+def gram_eigh(A: np.ndarray):
+    """(λ, W) ascending, as ``np.linalg.eigh``, of the smaller Gram matrix of each matrix of
+    the batch A: ``A Aᴴ`` where A has no more rows than columns, else ``Aᴴ A``."""
+    AH = np.conj(np.swapaxes(A, 1, 2))
+    return np.linalg.eigh(A @ AH if A.shape[1] <= A.shape[2] else AH @ A)
+
+
+def leading_singular(A: np.ndarray, count: int = 2, eigen=None):
     """(σ, U, V): all singular values (descending, (nw, min(n, m))) of the batch A and the
     ``count`` leading singular vector pairs (U (nw, n, count), V (nw, m, count)), from the
-    Hermitian eigendecomposition of the smaller Gram matrix (A Aᴴ = U Σ² Uᴴ or Aᴴ A), half
-    the cost of an SVD; the other side follows as V = Aᴴ U Σ⁻¹ (or U = A V Σ⁻¹).  σ̄ = √λ_max
-    carries a relative rounding error of order ε, as the SVD's does; a pair with σ_k = 0 gets
-    a zero vector on the far side (any structured Q built from it is still valid)."""
+    Hermitian eigendecomposition of the smaller Gram matrix (:func:`gram_eigh`, or ``eigen``
+    where the caller has it already; A Aᴴ = U Σ² Uᴴ or Aᴴ A), half the cost of an SVD; the
+    other side follows as V = Aᴴ U Σ⁻¹ (or U = A V Σ⁻¹).  σ̄ = √λ_max carries a relative
+    rounding error of order ε, as the SVD's does; a pair with σ_k = 0 gets a zero vector on
+    the far side (any structured Q built from it is still valid)."""
     AH = np.conj(np.swapaxes(A, 1, 2))
     left = A.shape[1] <= A.shape[2]
-    lam, W = np.linalg.eigh(A @ AH if left else AH @ A)
+    lam, W = gram_eigh(A) if eigen is None else eigen
     lam, W = lam[:, ::-1], W[:, :, ::-1]
     sigma = np.sqrt(np.maximum(lam, 0.0))
     near = W[:, :, :count]
@@ -378,7 +387,8 @@ def accurate_rayleigh(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, return_res
     ``return_residual`` also the residual ‖MQx − λx‖."""
     lam, res = rayleigh_eigenpair(M, Q, x)
     mag = np.abs(lam)
-    scale = np.sqrt(np.sum(M.real ** 2 + M.imag ** 2, axis=(1, 2)))
+    flat = np.ascontiguousarray(M).reshape(M.shape[0], -1).view(float)
+    scale = np.sqrt(np.einsum("ki,ki->k", flat, flat))       # ‖M‖_F, one pass
     ok = (res <= EIGEN_RTOL * mag) & (mag >= EIGEN_FLOOR * scale)
     return (lam, ok, res) if return_residual else (lam, ok)
 

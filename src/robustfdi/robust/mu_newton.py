@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from robustfdi.robust.mu_bfgs import PARAMETER_LIMIT
+from robustfdi.robust.mu_lower import gram_eigh
 from robustfdi.robust.mu_scaling import DScaling
 
 __all__ = ["newton_dscaled_norm", "batched_newton"]
@@ -65,12 +66,14 @@ class _ScaledGram:
         p = self.S.shape[0]
         self.pairs = [(i, j) for i in range(p) for j in range(i, p)]
 
-    def evaluate(self, M, x, t):
-        """(f_t, ∇f_t, ∇²f_t, log σ̄, log(σ₂/σ̄)) at each row of x (nw, b), with respect to x[:, :-1]."""
+    def evaluate(self, M, x, t, eigen=None):
+        """(f_t, ∇f_t, ∇²f_t, log σ̄, log(σ₂/σ̄)) at each row of x (nw, b), with respect to x[:, :-1].
+        ``eigen``: the Gram eigendecomposition of the scaled matrix at x
+        (:func:`robustfdi.robust.mu_lower.gram_eigh`) where the caller has it already."""
         A = self.scaling.scaled(M, x)
         if self.transpose:
             A = np.conj(np.swapaxes(A, 1, 2))
-        lam, V = np.linalg.eigh(A @ np.conj(np.swapaxes(A, 1, 2)))
+        lam, V = gram_eigh(A) if eigen is None else eigen
         c = np.maximum(lam[:, -1], 1e-150)          # c² stays a normal number
         u = np.clip(lam / c[:, None], 0.0, 1.0)
         u[:, -1] = 1.0                    # also where A = 0 (λ_max = 0 < c)
@@ -142,7 +145,7 @@ def _symmetric_eigh(H):
 
 
 def batched_newton(evaluate, z0, *, sharpness, max_newton: int = 8, rtol: float = 1e-12, stop_below=None,
-                   lower=-PARAMETER_LIMIT, upper=PARAMETER_LIMIT, check_first=None):
+                   lower=-PARAMETER_LIMIT, upper=PARAMETER_LIMIT, check_first=None, evaluate_first=None):
     """Damped Newton minimization of ``evaluate(rows, z, t) -> (f, ∇f, ∇²f, true, separation)``,
     one independent problem per row, for each sharpness ``t`` in turn (continuation), all rows
     advanced by array operations; return (smallest true value met, its z, finished).
@@ -156,7 +159,8 @@ def batched_newton(evaluate, z0, *, sharpness, max_newton: int = 8, rtol: float 
     when it took no step in a stage and is also stationary for the last, sharpest surrogate
     (:func:`_stationary_at`, one evaluation instead of the stages between).  Rows marked in
     ``check_first`` (e.g. already nearly certified) are tested for that stationarity at z0
-    before any stage.
+    before any stage, evaluated by ``evaluate_first`` (same contract as ``evaluate``, for z0
+    only: e.g. reusing work done there) where given.
     """
     z = z0.copy()
     nw = z.shape[0]
@@ -170,7 +174,8 @@ def batched_newton(evaluate, z0, *, sharpness, max_newton: int = 8, rtol: float 
         best_z[idx[better]] = zs[better]
 
     if check_first is not None and len(sharpness) > 1:
-        done |= _stationary_at(evaluate, np.flatnonzero(check_first), z, sharpness[-1], rtol, track)
+        done |= _stationary_at(evaluate if evaluate_first is None else evaluate_first, np.flatnonzero(check_first),
+                               z, sharpness[-1], rtol, track)
     for stage, t in enumerate(sharpness):
         active = np.flatnonzero(~done)
         if active.size == 0:
@@ -237,11 +242,13 @@ def _stationary_at(evaluate, rows, z, t, rtol, track):
 
 
 def newton_dscaled_norm(scaling: DScaling, M, x0, *, sharpness, max_newton: int = 8, rtol: float = 1e-12,
-                        check_first=None):
+                        check_first=None, start_eigen=None):
     """Minimize σ̄(D_L M D_R⁻¹) over scalar scalings by :func:`batched_newton` on the smoothed
     objective (the last block's scaling fixed at 1); return (best log σ̄, its x, finished).
     The reported value is the smallest true log σ̄ evaluated: a valid bound whatever the
-    iteration does.  ``check_first``: see :func:`batched_newton`."""
+    iteration does.  ``check_first``: see :func:`batched_newton`.  ``start_eigen``: the Gram
+    eigendecomposition (:func:`robustfdi.robust.mu_lower.gram_eigh`) of the scaled matrix at
+    x0, reused by the ``check_first`` evaluation where x0's last scaling is already 1."""
     gram = _ScaledGram(scaling)
     x = x0 - x0[:, -1:]
     if gram.S.shape[0] == 0:          # one block: nothing to scale
@@ -250,9 +257,16 @@ def newton_dscaled_norm(scaling: DScaling, M, x0, *, sharpness, max_newton: int 
         return 0.5 * np.log(np.maximum(top, 1e-300)), x, np.ones(x.shape[0], dtype=bool)
     pad = np.zeros((1, 1))
 
-    def evaluate(rows, z, t):
-        return gram.evaluate(M[rows], np.concatenate([z, np.broadcast_to(pad, (z.shape[0], 1))], axis=1), t)
+    def evaluate(rows, z, t, eigen=None):
+        return gram.evaluate(M[rows], np.concatenate([z, np.broadcast_to(pad, (z.shape[0], 1))], axis=1), t,
+                             eigen=eigen)
+
+    first = None
+    if start_eigen is not None and np.all(x0[:, -1] == 0):
+        # x = x0 here: the scaled matrix at z0 is the one start_eigen decomposes
+        def first(rows, z, t):
+            return evaluate(rows, z, t, tuple(e[rows] for e in start_eigen))
 
     best, z, done = batched_newton(evaluate, x[:, :-1], sharpness=sharpness, max_newton=max_newton, rtol=rtol,
-                                   check_first=check_first)
+                                   check_first=check_first, evaluate_first=first)
     return best, np.concatenate([z, np.zeros((z.shape[0], 1))], axis=1), done

@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from robustfdi.robust.mu_bfgs import batched_bfgs
-from robustfdi.robust.mu_lower import eigen_score, leading_singular, staged_candidates, structured_unitary
+from robustfdi.robust.mu_lower import eigen_score, gram_eigh, leading_singular, staged_candidates, structured_unitary
 from robustfdi.robust.mu_newton import newton_dscaled_norm
 from robustfdi.robust.mu_scaling import DScaling
 from robustfdi.robust.mu_structure import BlockStructure
@@ -116,7 +116,7 @@ def left_solve(D_left: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 def subspace_candidate(structure: BlockStructure, M: np.ndarray, A: np.ndarray, D_left: np.ndarray,
-                       D_right: np.ndarray, *, screen_rtol=None, double_rtol=None):
+                       D_right: np.ndarray, *, screen_rtol=None, double_rtol=None, eigen=None):
     """The best structured Q from the leading singular vectors of the scaled A = D_L M D_R⁻¹
     (:func:`robustfdi.robust.mu_lower.singular_subspace_candidates`, tried in the order of
     :func:`robustfdi.robust.mu_lower.staged_candidates`).
@@ -126,8 +126,9 @@ def subspace_candidate(structure: BlockStructure, M: np.ndarray, A: np.ndarray, 
     (:func:`eigen_score` from the eigenvector estimate ``b = D_L⁻¹u``, returned refined), and
     ``w = D_R v`` (with b, a power-iteration start).  Diagonal scalings may be given as their
     diagonals, ``D_left`` (nw, ΣC) and ``D_right`` (nw, ΣR).  ``screen_rtol`` and ``double_rtol`` are
-    passed on (a screened candidate scores 0); every value is a lower bound of μ."""
-    s, U, V = leading_singular(A)
+    passed on (a screened candidate scores 0); every value is a lower bound of μ.  ``eigen``:
+    A's Gram eigendecomposition (:func:`robustfdi.robust.mu_lower.gram_eigh`) if computed."""
+    s, U, V = leading_singular(A, eigen=eigen)
     nw = M.shape[0]
     best, Q_best = np.full(nw, -1.0), np.zeros((nw, structure.n_out, structure.n_in), dtype=complex)
     lam_best = np.zeros(nw, dtype=complex)
@@ -177,10 +178,11 @@ def minimize_dscaled_norm(structure: BlockStructure, M: np.ndarray, x0: np.ndarr
             D_left, D_right = structure.assemble(parts, "left"), structure.assemble(parts, "right")
             A = D_left @ M[idx] @ structure.assemble(scaling.inverse_blocks(parts), "right")
         if gap_rtol is None:
-            return np.zeros(idx.size, dtype=bool), np.linalg.svd(A, compute_uv=False)[:, 0], None
+            return np.zeros(idx.size, dtype=bool), np.linalg.svd(A, compute_uv=False)[:, 0], None, None
+        eigen = gram_eigh(A)
         s, candidate = subspace_candidate(structure, M[idx], A, D_left, D_right, screen_rtol=_GAP_SCREEN_RTOL,
-                                          double_rtol=_GAP_DOUBLE_RTOL)
-        return candidate[0] >= s[:, 0] * (1.0 - gap_rtol), s[:, 0], candidate
+                                          double_rtol=_GAP_DOUBLE_RTOL, eigen=eigen)
+        return candidate[0] >= s[:, 0] * (1.0 - gap_rtol), s[:, 0], candidate, eigen
 
     def separated(idx, xs, t_next):
         # done when σ̄ is simple with (σ₂/σ̄)^t < 1e-16 (sharper surrogates equal log σ̄ near
@@ -197,15 +199,17 @@ def minimize_dscaled_norm(structure: BlockStructure, M: np.ndarray, x0: np.ndarr
         return done
 
     upper, x = np.empty(M.shape[0]), x0.copy()
-    done, s0, candidate = certified(np.arange(M.shape[0]), x0)
+    done, s0, candidate, eigen = certified(np.arange(M.shape[0]), x0)
     start = None if candidate is None else (s0, candidate)
     upper[done] = s0[done]
     rest = np.flatnonzero(~done)
     if rest.size and scaling.scalar:
         # nearly certified: most likely at the optimum already, tested there first
         near = start[1][0][rest] >= s0[rest] * (1.0 - _NEARLY_CERTIFIED) if start is not None else None
+        # the start's Gram eigendecomposition serves the first (stationarity) evaluation at x0
         best, x[rest], _ = newton_dscaled_norm(scaling, M[rest], x0[rest], sharpness=newton_sharpness,
-                                               check_first=near)
+                                               check_first=near,
+                                               start_eigen=None if eigen is None else tuple(e[rest] for e in eigen))
         upper[rest] = np.exp(best)
     elif rest.size:
         best, x[rest] = batched_bfgs(lambda idx, xs, t: _evaluate_complex(scaling, M[rest[idx]], xs, t), x0[rest],
