@@ -123,16 +123,16 @@ def _neighbour_restarts(st, scaling, M, x, upper, lower, rtol, gap_rtol):
     and upper in place; returns the rows whose scalings changed."""
     changed = np.zeros(M.shape[0], dtype=bool)
     for shift in (1, -1):
-        cand = np.roll(x, shift, axis=0)
-        idx = np.arange(M.shape[0])
-        idx = idx[1:] if shift == 1 else idx[:-1]
+        idx = np.arange(1, M.shape[0]) if shift == 1 else np.arange(M.shape[0] - 1)
         idx = idx[lower[idx] < upper[idx] * (1.0 - _NEIGHBOUR_GAIN)]
         if idx.size == 0:
             continue
-        val = leading_singular(scaling.scaled(M[idx], cand[idx]), count=0)[0][:, 0]
-        redo = idx[val < upper[idx] * (1.0 - _NEIGHBOUR_GAIN)]
+        cand = x[idx - shift]                 # the neighbour's scalings
+        val = leading_singular(scaling.scaled(M[idx], cand), count=0)[0][:, 0]
+        better = val < upper[idx] * (1.0 - _NEIGHBOUR_GAIN)
+        redo = idx[better]
         if redo.size:
-            u2, x2, _, _ = minimize_dscaled_norm(st, M[redo], cand[redo], rtol=rtol, gap_rtol=gap_rtol)
+            u2, x2, _, _ = minimize_dscaled_norm(st, M[redo], cand[better], rtol=rtol, gap_rtol=gap_rtol)
             gain = u2 < upper[redo]
             upper[redo[gain]], x[redo[gain]] = u2[gain], x2[gain]
             changed[redo[gain]] = True
@@ -164,7 +164,7 @@ def _subspace_lower(st, M, Dl, Dr, reuse=None):
             target[kept] = source
     if rows.size:
         Dl, Dr = Dl[rows], Dr[rows]
-        if DScaling(st).scalar:         # diagonal scalings: elementwise, passed as diagonals
+        if st.diagonal_scalings:         # elementwise, passed as diagonals
             Dl, Dr = (np.diagonal(D, axis1=1, axis2=2).real for D in (Dl, Dr))
             A = diagonally_scaled(M[rows], Dl, Dr)
         else:

@@ -65,17 +65,18 @@ def delta_defects(st, M, Delta, lower, vectors=None, delta_norm=None):
     pos = np.flatnonzero(lower > 0)
     if pos.size == 0:
         return out
-    out[0, pos] = st.structure_defect(Delta[pos]) * lower[pos]
+    Delta_pos, M_pos = _rows(Delta, pos), _rows(M, pos)
+    out[0, pos] = st.structure_defect(Delta_pos) * lower[pos]
     if vectors is None:
-        MD = M[pos] @ Delta[pos]
+        MD = M_pos @ Delta_pos
         smin = np.linalg.svd(np.eye(M.shape[1]) - MD, compute_uv=False)[:, -1]
         out[1, pos] = smin / np.maximum(1.0, sigma_max(MD))
     else:
-        x = vectors[pos]
-        y = (M[pos] @ (Delta[pos] @ x[:, :, None]))[:, :, 0]
+        x = _rows(vectors, pos)
+        y = (M_pos @ (Delta_pos @ x[:, :, None]))[:, :, 0]
         norm = lambda v: np.sqrt(np.sum(v.real ** 2 + v.imag ** 2, axis=1))  # noqa: E731
         out[1, pos] = norm(x - y) / np.maximum(norm(x), norm(y))
-    norm = structured_norm(st, Delta[pos]) if delta_norm is None else delta_norm[pos]
+    norm = structured_norm(st, Delta_pos) if delta_norm is None else delta_norm[pos]
     out[2, pos] = np.abs(norm * lower[pos] - 1.0)
     return out
 
@@ -128,17 +129,23 @@ def _certify(st, M, candidate, vectors=None, *, verify_rtol, real_rtol):
     rows = np.flatnonzero((norm > 0) & np.isfinite(norm))
     delta_norm = np.zeros(nw)
     if rows.size:
-        D0 = candidate[rows] / norm[rows, None, None]
-        lam, xr = _eigenpair(st, M[rows], D0, None if vectors is None else vectors[rows], real_rtol)
+        D0 = _rows(candidate, rows) / _rows(norm, rows)[:, None, None]
+        lam, xr = _eigenpair(st, _rows(M, rows), D0, None if vectors is None else _rows(vectors, rows), real_rtol)
         found = lam != 0
-        rows, D0, lam = rows[found], D0[found], lam[found]
+        if not np.all(found):
+            rows, D0, lam, xr = rows[found], D0[found], lam[found], xr[found]
         Delta[rows] = D0 / lam[:, None, None]
-        x[rows] = xr[found]
-        delta_norm[rows] = structured_norm(st, Delta[rows])
+        x[rows] = xr
+        delta_norm[rows] = structured_norm(st, _rows(Delta, rows))
         lower[rows] = 1.0 / delta_norm[rows]
     ok = np.all(delta_defects(st, M, Delta, lower, x, delta_norm=delta_norm) <= verify_rtol, axis=0) & (lower > 0)
     lower[~ok], Delta[~ok] = 0.0, 0.0
     return lower, Delta, ok
+
+
+def _rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """a[rows], without a gathered copy where rows are all of a's rows (the usual case)."""
+    return a if rows.size == a.shape[0] else a[rows]
 
 
 def _structured_rotation(st) -> np.ndarray:

@@ -39,8 +39,8 @@ class DScaling:
             self.offsets.append((p, n))
             p += n * n
         self.size = p
-        self.scalar = all(n == 1 for _, n in self.offsets)
-        self._lower = {n: np.tril_indices(n, -1) for _, n in self.offsets}
+        self.scalar = self.structure.diagonal_scalings
+        self._lower = {n: np.tril_indices(n, -1) for n in {n for _, n in self.offsets}}
 
     def diagonals(self, x: np.ndarray):
         """(d_L, d_R): the diagonals of D_L (nw, ΣC) and D_R (nw, ΣR) of a scalar-scaled x."""

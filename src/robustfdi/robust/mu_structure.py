@@ -117,6 +117,11 @@ class BlockStructure:
         return len(self.blocks)
 
     @property
+    def diagonal_scalings(self) -> bool:
+        """Every block is full or a 1×1 scalar: the D scalings are diagonal matrices."""
+        return all(b.n_in == 1 or not b.repeated for b in self.blocks)
+
+    @property
     def has_real(self) -> bool:
         return any(b.kind == REAL_SCALAR for b in self.blocks)
 
@@ -155,8 +160,8 @@ class BlockStructure:
             idx = blk.rows if side == "left" else blk.cols
             p = np.asarray(p)
             if p.ndim == 1:
-                n = idx.stop - idx.start
-                out[:, idx, idx] = p[:, None, None] * np.eye(n)
+                diagonal = np.arange(idx.start, idx.stop)
+                out[:, diagonal, diagonal] = p[:, None]
             else:
                 out[:, idx, idx] = p
         return out
