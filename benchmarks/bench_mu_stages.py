@@ -63,10 +63,10 @@ def _count_newton(counts):
     for cls in (mu_newton._ScaledGram, mu_upper_mixed._DGNewton):
         inner = cls.evaluate
 
-        def counted(self, M, *args, _inner=inner, _name=cls.__name__):
+        def counted(self, M, *args, _inner=inner, _name=cls.__name__, **kwargs):
             calls, rows = counts.get(_name, (0, 0))
             counts[_name] = (calls + 1, rows + M.shape[0])
-            return _inner(self, M, *args)
+            return _inner(self, M, *args, **kwargs)
 
         cls.evaluate = counted
 
