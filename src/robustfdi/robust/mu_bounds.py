@@ -148,20 +148,21 @@ def _subspace_lower(st, M, Dl, Dr, reuse=None):
     """The best structured Q from the optimally scaled matrix's leading singular vectors
     (:func:`subspace_candidate`): (ρ-value, Q, λ, b, w) with (b, w) the vectors in M's own
     coordinates (b an eigenvector estimate of MQ, and a power-iteration start), and σ̄(A), the
-    upper bound at these scalings.  ``reuse = (rows, σ̄, candidate)``: rows whose scalings
-    and candidate were already evaluated (the start's certificate), taken as they are."""
+    upper bound at these scalings.  ``reuse = (rows, σ̄, candidate)``: σ̄ and candidate for
+    every row, of which ``rows`` were already evaluated at these scalings (the start's
+    certificate) and are taken as they are; where that is every row, so are the arrays."""
     nw = M.shape[0]
+    if reuse is not None and reuse[0].size == nw:
+        return tuple(reuse[2]), reuse[1]
     todo = np.ones(nw, dtype=bool)
-    if reuse is not None:
+    if reuse is None:
+        sigma = np.empty(nw)
+        parts = [np.zeros(nw), np.zeros((nw, st.n_out, st.n_in), dtype=complex), np.zeros(nw, dtype=complex),
+                 np.zeros((nw, st.n_in), dtype=complex), np.zeros((nw, st.n_out), dtype=complex)]
+    else:
         todo[reuse[0]] = False
+        sigma, parts = reuse[1].copy(), [part.copy() for part in reuse[2]]
     rows = np.flatnonzero(todo)
-    sigma = np.empty(nw)
-    parts = [np.zeros(nw), np.zeros((nw, st.n_out, st.n_in), dtype=complex), np.zeros(nw, dtype=complex),
-             np.zeros((nw, st.n_in), dtype=complex), np.zeros((nw, st.n_out), dtype=complex)]
-    if reuse is not None:
-        kept, sigma[kept] = reuse[0], reuse[1]
-        for target, source in zip(parts, reuse[2]):
-            target[kept] = source
     if rows.size:
         Dl, Dr = Dl[rows], Dr[rows]
         if st.diagonal_scalings:         # elementwise, passed as diagonals
@@ -267,7 +268,7 @@ def _bounds(st, Mb, *, upper_rtol, gap_rtol, lower_iterations, lower_starts, ver
         # the subspace candidate at the final scalings is the one already computed
         sigma0, candidate = start
         kept = np.flatnonzero(np.all(x == x0, axis=1) & (candidate[0] >= sigma0 * (1.0 - _LOWER_REACH)))
-        reuse = (kept, sigma0[kept], tuple(part[kept] for part in candidate))
+        reuse = (kept, sigma0, candidate)
     parts, upper = _subspace_lower(cst, Mb, Dl, Dr, reuse)
     if warm_start and nw > 1:
         changed = _neighbour_restarts(cst, scaling, Mb, x, upper_x, parts[0], upper_rtol, gap)
@@ -275,7 +276,7 @@ def _bounds(st, Mb, *, upper_rtol, gap_rtol, lower_iterations, lower_starts, ver
             D_blocks = scaling.hermitian_blocks(x)
             Dl, Dr = st.assemble(D_blocks, "left"), st.assemble(D_blocks, "right")
             kept = np.flatnonzero(~np.isin(np.arange(nw), changed))
-            parts, upper = _subspace_lower(cst, Mb, Dl, Dr, (kept, upper[kept], tuple(p[kept] for p in parts)))
+            parts, upper = _subspace_lower(cst, Mb, Dl, Dr, (kept, upper, parts))
     G = (np.zeros((nw, st.n_in, st.n_in)), np.zeros((nw, st.n_in, st.n_out)),
          np.zeros((nw, st.n_out, st.n_out)))
 
