@@ -26,7 +26,9 @@ machine threaded BLAS on these small matrices only adds contention.  CPU time, n
 time, so that other processes on a loaded machine inflate neither side; the ratios of one
 run are what to compare (issue 11 targets: complex ≥ 15×, mixed ≥ 2× ab13md).
 
-Run: python benchmarks/bench_mu.py [--points 1000] [--repeats 3]
+Run: python benchmarks/bench_mu.py [--points 1000] [--repeats 3] [--save FILE.npz] [--reference FILE.npz]
+(``--save`` with one version of the code on PYTHONPATH, ``--reference`` with another: the
+largest change of either bound per case, frequency by frequency.)
 """
 
 from __future__ import annotations
@@ -100,7 +102,19 @@ def bench_mussv(name, M, blocks, nblock, itype, repeats):
     print(f"  mussv gap (upper-lower)/upper: max {gap.max():.2e}, median {np.median(gap):.2e}")
     return {"name": name, "time_mussv": t_ours, "time_ab13md": min(t_cold, t_warm), "peak_upper": float(upper.max()),
             "peak_upper_ab13md": float(ref.max()), "peak_lower": float(lower.max()),
-            "worst_upper_vs_ab13md": float(rel.max()), "worst_gap": float(gap.max())}
+            "worst_upper_vs_ab13md": float(rel.max()), "worst_gap": float(gap.max()), "upper": upper, "lower": lower}
+
+
+def compare_bounds(rows, reference):
+    """Frequency by frequency against the bounds another version of mussv saved (``--save``):
+    the largest rise of the upper bound and the largest fall of the lower bound, both relative
+    to the reference upper bound (> 0: worse than the reference)."""
+    print("\nbounds against the reference run (relative to its upper bound; > 0 is worse):")
+    for k, r in enumerate(rows):
+        up, lo = reference[f"upper_{k}"], reference[f"lower_{k}"]
+        rise, fall = (r["upper"] - up) / up, (lo - r["lower"]) / up
+        print(f"  {r['name'][:60]:60s} upper rise max {rise.max():+.1e} (min {rise.min():+.1e}), "
+              f"lower fall max {fall.max():+.1e} (min {fall.min():+.1e})")
 
 
 def print_mussv_table(rows):
@@ -125,6 +139,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--points", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--save", help="write every case's bounds to this .npz (a reference for --reference)")
+    parser.add_argument("--reference", help="compare every case's bounds with a --save file, frequency by frequency")
     args = parser.parse_args()
     N = distillation_inverse_based_loop()
     w = np.logspace(-3, 2, args.points)
@@ -140,6 +156,10 @@ def main():
                             [[-1, 0], [-1, 0], [2, 2], [1, 1], [1, 1]], [1, 1, 2, 1, 1], [1, 1, 2, 2, 2],
                             args.repeats))
     print_mussv_table(rows)
+    if args.save:
+        np.savez(args.save, **{f"{kind}_{k}": r[kind] for k, r in enumerate(rows) for kind in ("upper", "lower")})
+    if args.reference:
+        compare_bounds(rows, np.load(args.reference))
 
 
 if __name__ == "__main__":
