@@ -32,6 +32,7 @@ from robustfdi.robust.norms import freqresp  # noqa: E402
 
 BLOCKS = {"complex": [[1, 1], [1, 1], [2, 2]], "mixed": [[-1, 0], [-1, 0], [2, 2]]}
 STAGES = [(mu_bounds, "osborne_start", "Osborne start"),
+          (mu_upper, "gram_eigh", "start certificate: Gram eigh (since mu20)"),
           (mu_upper, "subspace_candidate", "start certificate (SVD + candidate Q)"),
           (mu_upper, "certified_gap", "start certificate (SVD + candidate Q)"),   # before 2026-12-17
           (mu_upper, "newton_dscaled_norm", "D Newton"),
