@@ -23,7 +23,7 @@ from robustfdi.robust.mu_lower import complex_power_iteration, leading_singular
 from robustfdi.robust.mu_lower_certificate import certified_lower
 from robustfdi.robust.mu_lower_mixed import mixed_lower_bound
 from robustfdi.robust.mu_structure import BlockStructure
-from robustfdi.robust.mu_scaling import DScaling, GScaling, osborne_start, perron_start
+from robustfdi.robust.mu_scaling import DScaling, GScaling, diagonally_scaled, osborne_start, perron_start
 from robustfdi.robust.mu_upper import minimize_dscaled_norm, subspace_candidate
 from robustfdi.robust.mu_upper_mixed import dg_matrix, minimize_dg_bound, ynd_certificate
 
@@ -123,16 +123,16 @@ def _neighbour_restarts(st, scaling, M, x, upper, lower, rtol, gap_rtol):
     and upper in place; returns the rows whose scalings changed."""
     changed = np.zeros(M.shape[0], dtype=bool)
     for shift in (1, -1):
-        cand = np.roll(x, shift, axis=0)
-        idx = np.arange(M.shape[0])
-        idx = idx[1:] if shift == 1 else idx[:-1]
+        idx = np.arange(1, M.shape[0]) if shift == 1 else np.arange(M.shape[0] - 1)
         idx = idx[lower[idx] < upper[idx] * (1.0 - _NEIGHBOUR_GAIN)]
         if idx.size == 0:
             continue
-        val = leading_singular(scaling.scaled(M[idx], cand[idx]), count=0)[0][:, 0]
-        redo = idx[val < upper[idx] * (1.0 - _NEIGHBOUR_GAIN)]
+        cand = x[idx - shift]                 # the neighbour's scalings
+        val = leading_singular(scaling.scaled(M[idx], cand), count=0)[0][:, 0]
+        better = val < upper[idx] * (1.0 - _NEIGHBOUR_GAIN)
+        redo = idx[better]
         if redo.size:
-            u2, x2, _, _ = minimize_dscaled_norm(st, M[redo], cand[redo], rtol=rtol, gap_rtol=gap_rtol)
+            u2, x2, _, _ = minimize_dscaled_norm(st, M[redo], cand[better], rtol=rtol, gap_rtol=gap_rtol)
             gain = u2 < upper[redo]
             upper[redo[gain]], x[redo[gain]] = u2[gain], x2[gain]
             changed[redo[gain]] = True
@@ -148,20 +148,29 @@ def _subspace_lower(st, M, Dl, Dr, reuse=None):
     """The best structured Q from the optimally scaled matrix's leading singular vectors
     (:func:`subspace_candidate`): (ρ-value, Q, λ, b, w) with (b, w) the vectors in M's own
     coordinates (b an eigenvector estimate of MQ, and a power-iteration start), and σ̄(A), the
-    upper bound at these scalings.  ``reuse = (rows, σ̄, candidate)``: rows whose scalings
-    and candidate were already evaluated (the start's certificate), taken as they are."""
+    upper bound at these scalings.  ``reuse = (rows, σ̄, candidate)``: σ̄ and candidate for
+    every row, of which ``rows`` were already evaluated at these scalings (the start's
+    certificate) and are taken as they are; where that is every row, so are the arrays."""
     nw = M.shape[0]
-    rows = np.arange(nw) if reuse is None else np.setdiff1d(np.arange(nw), reuse[0])
-    sigma = np.empty(nw)
-    parts = [np.zeros(nw), np.zeros((nw, st.n_out, st.n_in), dtype=complex), np.zeros(nw, dtype=complex),
-             np.zeros((nw, st.n_in), dtype=complex), np.zeros((nw, st.n_out), dtype=complex)]
-    if reuse is not None:
-        kept, sigma[kept] = reuse[0], reuse[1]
-        for target, source in zip(parts, reuse[2]):
-            target[kept] = source
+    if reuse is not None and reuse[0].size == nw:
+        return tuple(reuse[2]), reuse[1]
+    todo = np.ones(nw, dtype=bool)
+    if reuse is None:
+        sigma = np.empty(nw)
+        parts = [np.zeros(nw), np.zeros((nw, st.n_out, st.n_in), dtype=complex), np.zeros(nw, dtype=complex),
+                 np.zeros((nw, st.n_in), dtype=complex), np.zeros((nw, st.n_out), dtype=complex)]
+    else:
+        todo[reuse[0]] = False
+        sigma, parts = reuse[1].copy(), [part.copy() for part in reuse[2]]
+    rows = np.flatnonzero(todo)
     if rows.size:
-        A = Dl[rows] @ M[rows] @ np.linalg.inv(Dr[rows])
-        s, candidate = subspace_candidate(st, M[rows], A, Dl[rows], Dr[rows])
+        Dl, Dr = Dl[rows], Dr[rows]
+        if st.diagonal_scalings:         # elementwise, passed as diagonals
+            Dl, Dr = (np.diagonal(D, axis1=1, axis2=2).real for D in (Dl, Dr))
+            A = diagonally_scaled(M[rows], Dl, Dr)
+        else:
+            A = Dl @ M[rows] @ np.linalg.inv(Dr)
+        s, candidate = subspace_candidate(st, M[rows], A, Dl, Dr)
         sigma[rows] = s[:, 0]
         for target, source in zip(parts, candidate):
             target[rows] = source
@@ -259,15 +268,15 @@ def _bounds(st, Mb, *, upper_rtol, gap_rtol, lower_iterations, lower_starts, ver
         # the subspace candidate at the final scalings is the one already computed
         sigma0, candidate = start
         kept = np.flatnonzero(np.all(x == x0, axis=1) & (candidate[0] >= sigma0 * (1.0 - _LOWER_REACH)))
-        reuse = (kept, sigma0[kept], tuple(part[kept] for part in candidate))
+        reuse = (kept, sigma0, candidate)
     parts, upper = _subspace_lower(cst, Mb, Dl, Dr, reuse)
     if warm_start and nw > 1:
         changed = _neighbour_restarts(cst, scaling, Mb, x, upper_x, parts[0], upper_rtol, gap)
         if changed.size:
             D_blocks = scaling.hermitian_blocks(x)
             Dl, Dr = st.assemble(D_blocks, "left"), st.assemble(D_blocks, "right")
-            kept = np.setdiff1d(np.arange(nw), changed)
-            parts, upper = _subspace_lower(cst, Mb, Dl, Dr, (kept, upper[kept], tuple(p[kept] for p in parts)))
+            kept = np.flatnonzero(~np.isin(np.arange(nw), changed))
+            parts, upper = _subspace_lower(cst, Mb, Dl, Dr, (kept, upper, parts))
     G = (np.zeros((nw, st.n_in, st.n_in)), np.zeros((nw, st.n_in, st.n_out)),
          np.zeros((nw, st.n_out, st.n_out)))
 
