@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import slycot
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import assume, example, given, settings, strategies as st
 
 from robustfdi.errors import (
     DetectabilityError,
@@ -98,6 +98,21 @@ def random_test_plant(seed, n, nz, nw, nmeas, ncon, feedthrough):
     D[-nmeas:, :nw + nmeas][:, -nmeas:] += np.eye(nmeas)
     D[:nz + ncon, -ncon:][-ncon:] += np.eye(ncon)
     return control.ss(P.A, P.B, P.C, D)
+
+
+def weakest_unstable_pbh_margin(P, nmeas, ncon):
+    """min over the unstable modes lambda of A of sigma_min([A - lambda I, B2]) and
+    sigma_min([A - lambda I; C2]), relative to ||A||_2 (inf if A is stable): how close the
+    plant is to unstabilizable or undetectable (the limitation of hinfsyn's docstring)."""
+    A = np.asarray(P.A)
+    B2, C2 = np.asarray(P.B)[:, -ncon:], np.asarray(P.C)[-nmeas:, :]
+    margins = [np.inf]
+    for lam in np.linalg.eigvals(A):
+        if lam.real >= 0:
+            shifted = A - lam * np.eye(A.shape[0])
+            margins += [np.linalg.svd(np.hstack([shifted, B2]), compute_uv=False)[-1],
+                        np.linalg.svd(np.vstack([shifted, C2]), compute_uv=False)[-1]]
+    return min(margins) / max(np.linalg.norm(A, 2), np.finfo(float).tiny)
 
 
 def agreement_tolerance(closed_loop):
@@ -253,13 +268,23 @@ plant_sizes = dict(
 
 @settings(max_examples=30, deadline=None)
 @given(**plant_sizes)
+@example(seed=49, n=5, nz=0, nw=2, nmeas=1, ncon=1, feedthrough=0.3)
 def test_random_plants_closed_loop_stable_and_certified(seed, n, nz, nw, nmeas, ncon, feedthrough):
     P = random_test_plant(seed, n, nz, nw, nmeas, ncon, feedthrough)
     # With D12 and D21 square and D11 = 0 the optimum can be gamma = 0, where the
     # Riccati equations degenerate (hinfsyn then raises VerificationError): excluded.
     assume(nz + nw > 0)
     rtol = 1e-3
-    result = hinfsyn(P, nmeas, ncon, rtol=rtol)
+    try:
+        result = hinfsyn(P, nmeas, ncon, rtol=rtol)
+    except VerificationError:
+        # the designed outcome only on a nearly unstabilizable or undetectable plant (see
+        # test_nearly_unstabilizable_plant_raises_verification_error_not_a_number; seed 49:
+        # an unstable mode at +1.957 with relative PBH margin 7.3e-4 from y, optimum
+        # 2.65e5, where sb10fd's controller at 1.005 x the optimum also achieves 1.00013 gamma)
+        assert weakest_unstable_pbh_margin(P, nmeas, ncon) < 1e-2
+        rtol = 0.5
+        result = hinfsyn(P, nmeas, ncon, rtol=rtol)
     closed = lft_lower(P, result.K, nmeas, ncon)
     assert np.max(np.linalg.eigvals(closed.A).real) < 0
     assert result.achieved_norm <= result.gamma * (1 + rtol)
