@@ -5,7 +5,9 @@
   order, the same stable count, the same invariant subspace);
 * the Hamiltonians of HamiltonianPair (gamma-independent parts formed once) against the
   formulas of Zhou, Doyle & Glover (1996), section 17.1, written out per gamma;
-* the direct LAPACK calls against numpy.linalg.
+* the direct LAPACK calls against numpy.linalg;
+* near_axis_frequency (mirror candidates from the other half-plane only) against its
+  definition over every other eigenvalue.
 """
 
 import numpy as np
@@ -16,7 +18,7 @@ from hypothesis import given, settings, strategies as st
 from robustfdi.robust.hinf import _prepare
 from robustfdi.robust.hinf_feasibility import HamiltonianPair
 from robustfdi.robust.hinf_lapack import eigh, eigvals, eigvalsh, solve
-from robustfdi.robust.hinf_riccati import RiccatiFailure, _ordered_schur
+from robustfdi.robust.hinf_riccati import RiccatiFailure, _ordered_schur, near_axis_frequency
 
 from test_hinf import random_test_plant
 
@@ -108,3 +110,30 @@ def test_direct_eigenvalues_are_numpys_to_the_bit(seed, n, symmetric):
     A[0, 0] = np.nan
     with pytest.raises(np.linalg.LinAlgError):
         eigvals(A)
+
+
+def near_axis_by_definition(eigenvalues, axis_tol):
+    """The near-axis test over all pairs: |Re| <= axis_tol |lambda|, or no other eigenvalue
+    within |Re lambda| of the mirror image -conj(lambda)."""
+    on_axis = np.abs(eigenvalues.real) <= axis_tol * np.abs(eigenvalues)
+    for i, lam in enumerate(eigenvalues):
+        others = np.delete(eigenvalues, i)
+        on_axis[i] |= not np.any(np.abs(others + np.conj(lam)) < abs(lam.real))
+    return float(np.abs(eigenvalues[on_axis].imag).min()) if on_axis.any() else None
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(1, 12), axis_scale=st.sampled_from([0.0, 1e-12, 1e-9, 1e-6]))
+def test_near_axis_frequency_equals_its_definition_over_all_pairs(seed, n, axis_scale):
+    # a Hamiltonian spectrum, with some eigenvalues moved next to the axis (a partner or
+    # none) and some mirror images perturbed or dropped
+    rng = np.random.default_rng(seed)
+    eigenvalues = np.linalg.eigvals(random_hamiltonian(seed, n))
+    moved = rng.random(eigenvalues.size) < 0.3
+    eigenvalues[moved] = (axis_scale * rng.standard_normal(np.count_nonzero(moved))
+                          + 1j * eigenvalues[moved].imag)
+    perturbed = rng.random(eigenvalues.size) < 0.2
+    eigenvalues[perturbed] *= 1.0 + 1e-3 * rng.standard_normal(np.count_nonzero(perturbed))
+    eigenvalues = eigenvalues[rng.random(eigenvalues.size) < 0.9]
+    for axis_tol in (1e-9, 1e-3):
+        assert near_axis_frequency(eigenvalues, axis_tol) == near_axis_by_definition(eigenvalues, axis_tol)

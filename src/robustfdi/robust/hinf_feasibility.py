@@ -66,7 +66,7 @@ class HamiltonianPair:
     def _corrected(self, base, left, right):
         n = self.n
         H = base - left @ right
-        H[n:, n:] = -H[:n, :n].T
+        np.negative(H[:n, :n].T, out=H[n:, n:])
         return H
 
 

@@ -68,13 +68,32 @@ def near_axis_frequency(eigenvalues, axis_tol):
     axis has no partner), whatever the eigenvalue's condition number or ||H||.
     Both tests are invariant under a scaling of H and under similarities.
     """
-    on_axis = np.abs(eigenvalues.real) <= axis_tol * np.abs(eigenvalues)
-    distance = np.abs(eigenvalues[None, :] + eigenvalues.conj()[:, None])   # |mu_j + conj(lambda_i)|
-    np.fill_diagonal(distance, np.inf)
-    on_axis |= distance.min(axis=1, initial=np.inf) >= np.abs(eigenvalues.real)
-    if not np.any(on_axis):
+    eigenvalues = np.asarray(eigenvalues, dtype=complex)
+    left = eigenvalues.real < 0.0
+    ordered = np.concatenate([eigenvalues[left], eigenvalues[~left]])
+    return _near_axis_frequency(ordered, np.abs(ordered), np.abs(ordered.real), int(np.count_nonzero(left)),
+                                axis_tol)
+
+
+def _near_axis_frequency(eigenvalues, magnitudes, abs_real, sdim, axis_tol):
+    """:func:`near_axis_frequency` of eigenvalues whose first ``sdim`` are exactly those with
+    Re < 0, given their magnitudes and |Re|.
+
+    Only the other half-plane can hold a mirror image closer than |Re lambda|: for mu on
+    lambda's side |mu + conj(lambda)| >= |Re mu + Re lambda| >= |Re lambda|, and both
+    the rounded sum of two reals of one sign and the rounded modulus are monotone, so
+    in floating point too such a mu never makes the distance smaller.  So one
+    sdim x (2n - sdim) matrix of |mu + conj(lambda)| between the halves gives each
+    eigenvalue's nearest mirror candidate, the same numbers (entry by entry, to the bit)
+    as the full matrix without its diagonal.
+    """
+    stable, rest = eigenvalues[:sdim], eigenvalues[sdim:]
+    distance = np.abs(rest[:, None] + stable.conj()[None, :])   # |u_i + conj(s_j)| = |s_j + conj(u_i)|
+    nearest = np.concatenate([distance.min(axis=0, initial=np.inf), distance.min(axis=1, initial=np.inf)])
+    on_axis = (abs_real <= axis_tol * magnitudes) | (nearest >= abs_real)
+    if not on_axis.any():
         return None
-    return float(np.min(np.abs(eigenvalues[on_axis].imag)))
+    return float(np.abs(eigenvalues[on_axis].imag).min())
 
 
 def _riccati_residual(X, F, G, Q, H_norm=0.0, good_enough=0.0):
@@ -89,8 +108,10 @@ def _riccati_residual(X, F, G, Q, H_norm=0.0, good_enough=0.0):
     to ``H_norm`` = ||H||_1 is already at most ``good_enough``, that upper bound of the
     relative residual is returned without forming size (most trials: 2e-15 against an
     allowed 1e-8 on the paper's plant)."""
-    XF, XGX = X @ F, X @ G @ X
-    residual = XF + XF.T + XGX - Q
+    XF = X @ F
+    residual = XF + XF.T          # then + X G X - Q in place: the same sums in the same order
+    residual += X @ G @ X
+    residual -= Q
     residual_norm = _norm1(np.abs(residual))
     if H_norm > 0 and residual_norm <= good_enough * H_norm:
         return residual_norm / H_norm, residual
@@ -125,10 +146,10 @@ def stabilizing_solution(H, name, *, axis_tol, basis_cond_tol, residual_tol, res
     """
     n = H.shape[0] // 2
     Z, eigenvalues, sdim = _ordered_schur(H, name)
-    magnitudes = np.abs(eigenvalues)
+    magnitudes, abs_real = np.abs(eigenvalues), np.abs(eigenvalues.real)
     if damping is not None:
-        damping.append(float(np.min(np.abs(eigenvalues.real) / np.maximum(magnitudes, _TINY))))
-    omega = near_axis_frequency(eigenvalues, axis_tol)
+        damping.append(float((abs_real / np.maximum(magnitudes, _TINY)).min()))
+    omega = _near_axis_frequency(eigenvalues, magnitudes, abs_real, sdim, axis_tol)
     if omega is not None:
         raise RiccatiFailure(f"{name}: Hamiltonian has an imaginary-axis eigenvalue (w = {omega:.4g} rad/s)")
     if sdim != n:
