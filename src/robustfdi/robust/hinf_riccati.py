@@ -159,7 +159,8 @@ def stabilizing_solution(H, name, *, axis_tol, basis_cond_tol, residual_tol, res
         X = solve(X1.T, X2.T).T
     except np.linalg.LinAlgError:
         raise RiccatiFailure(f"{name}: stable subspace has no graph form (X1 singular)") from None
-    X = 0.5 * (X + X.T)
+    X = X + X.T
+    X *= 0.5                           # the symmetric part, in place
     if not np.isfinite(X).all():
         raise RiccatiFailure(f"{name}: stable subspace has no graph form (X1 singular)")
     spectrum = eigh if eigenvectors else eigvalsh
