@@ -61,15 +61,31 @@ def _wrap(times, module, name, label):
 
 
 def _count_newton(counts):
+    # the Newton search calls ``values`` (since mumixed; ``evaluate`` before), whose
+    # ``derivatives`` is asked only for the accepted rows: both are counted
     for cls in (mu_newton._ScaledGram, mu_upper_mixed._DGNewton):
-        inner = cls.evaluate
+        method = "values" if hasattr(cls, "values") else "evaluate"
+        inner = getattr(cls, method)
 
-        def counted(self, M, *args, _inner=inner, _name=cls.__name__, **kwargs):
-            calls, rows = counts.get(_name, (0, 0))
-            counts[_name] = (calls + 1, rows + M.shape[0])
-            return _inner(self, M, *args, **kwargs)
+        def counted(self, M, *args, _inner=inner, _name=cls.__name__, _method=method, **kwargs):
+            _add(counts, f"{_name}.{_method}", M.shape[0])
+            out = _inner(self, M, *args, **kwargs)
+            if _method == "evaluate":
+                return out
+            derivatives = out[-1]
 
-        cls.evaluate = counted
+            def derivatives_counted(sel=None):
+                _add(counts, f"{_name} derivatives", M.shape[0] if sel is None else len(sel))
+                return derivatives(sel)
+
+            return (*out[:-1], derivatives_counted)
+
+        setattr(cls, method, counted)
+
+
+def _add(counts, name, rows):
+    calls, total = counts.get(name, (0, 0))
+    counts[name] = (calls + 1, total + rows)
 
 
 def main():
@@ -99,7 +115,7 @@ def main():
         if label in best_times:
             print(f"  {label:42s} {best_times[label] * 1e3:7.2f} ms")
     for name, (calls, rows) in best_counts.items():
-        print(f"  {name}.evaluate: {calls} batched evaluations, {rows} frequency-evaluations")
+        print(f"  {name}: {calls} batched evaluations, {rows} frequency-evaluations")
 
 
 if __name__ == "__main__":

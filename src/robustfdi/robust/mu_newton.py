@@ -70,6 +70,14 @@ class _ScaledGram:
         """(f_t, ∇f_t, ∇²f_t, log σ̄, log(σ₂/σ̄)) at each row of x (nw, b), with respect to x[:, :-1].
         ``eigen``: the Gram eigendecomposition of the scaled matrix at x
         (:func:`robustfdi.robust.mu_lower.gram_eigh`) where the caller has it already."""
+        f, true, second, derivatives = self.values(M, x, t, eigen=eigen)
+        grad, hess = derivatives()
+        return f, grad, hess, true, second
+
+    def values(self, M, x, t, eigen=None):
+        """(f_t, log σ̄, log(σ₂/σ̄), derivatives) as :meth:`evaluate`, where ``derivatives(sel=None)``
+        returns (∇f_t, ∇²f_t) of the rows ``sel`` (all rows if None) from this evaluation's
+        eigendecomposition: a line search needs them only at the points it accepts."""
         A = self.scaling.scaled(M, x)
         if self.transpose:
             A = np.conj(np.swapaxes(A, 1, 2))
@@ -77,10 +85,22 @@ class _ScaledGram:
         c = np.maximum(lam[:, -1], 1e-150)          # c² stays a normal number
         u = np.clip(lam / c[:, None], 0.0, 1.0)
         u[:, -1] = 1.0                    # also where A = 0 (λ_max = 0 < c)
-        kappa = 0.5 * t - 1.0
         with np.errstate(divide="ignore", under="ignore"):
             power = np.exp(0.5 * t * np.log(np.maximum(u, 1e-300)))               # u^{t/2}
         F = np.sum(power, axis=1)
+        f = np.log(F) / t + 0.5 * np.log(c)
+        second = 0.5 * np.log(np.maximum(u[:, -2], 1e-300)) if u.shape[1] > 1 else np.full(x.shape[0], -np.inf)
+
+        def derivatives(sel=None):
+            if sel is None:
+                return self._derivatives(A, V, u, c, power, F, t)
+            return self._derivatives(A[sel], V[sel], u[sel], c[sel], power[sel], F[sel], t)
+
+        return f, 0.5 * np.log(c), second, derivatives
+
+    def _derivatives(self, A, V, u, c, power, F, t):
+        """(∇f_t, ∇²f_t) from the Gram eigendecomposition (V, u·c) of the scaled A."""
+        kappa = 0.5 * t - 1.0
         psi = 0.5 * t * power / np.maximum(u, 1e-300) / c[:, None]                 # dF/dλ_k
         psi1 = 0.5 * t * _divided_difference(u, kappa) / (c * c)[:, None, None]   # ψ^[1]
         VH = np.conj(np.swapaxes(V, 1, 2))
@@ -103,11 +123,9 @@ class _ScaledGram:
             hess_F[:, i, j] += second
             if i != j:
                 hess_F[:, j, i] += second
-        f = np.log(F) / t + 0.5 * np.log(c)
         grad = grad_F / (t * F[:, None])
         hess = hess_F / (t * F[:, None, None]) - t * grad[:, :, None] * grad[:, None, :]
-        second = 0.5 * np.log(np.maximum(u[:, -2], 1e-300)) if u.shape[1] > 1 else np.full(x.shape[0], -np.inf)
-        return f, grad, hess, 0.5 * np.log(c), second
+        return grad, hess
 
 
 def _newton_direction(grad, hess):
@@ -146,8 +164,9 @@ def _symmetric_eigh(H):
 
 def batched_newton(evaluate, z0, *, sharpness, max_newton: int = 8, rtol: float = 1e-12, stop_below=None,
                    lower=-PARAMETER_LIMIT, upper=PARAMETER_LIMIT, check_first=None, evaluate_first=None):
-    """Damped Newton minimization of ``evaluate(rows, z, t) -> (f, ∇f, ∇²f, true, separation)``,
-    one independent problem per row, for each sharpness ``t`` in turn (continuation), all rows
+    """Damped Newton minimization of ``evaluate(rows, z, t) -> (f, true, separation, derivatives)``
+    (``derivatives(sel=None) -> (∇f, ∇²f)`` of the evaluated rows ``sel``, all if None: the
+    line search asks for them only at the trial points it accepts), one independent problem per row, for each sharpness ``t`` in turn (continuation), all rows
     advanced by array operations; return (smallest true value met, its z, finished).
 
     Steps are :func:`_newton_direction` with Armijo backtracking, z clipped to
@@ -180,7 +199,8 @@ def batched_newton(evaluate, z0, *, sharpness, max_newton: int = 8, rtol: float 
         active = np.flatnonzero(~done)
         if active.size == 0:
             break
-        f, g, H, true, separation = evaluate(active, z[active], t)
+        f, true, separation, derivatives = evaluate(active, z[active], t)
+        g, H = derivatives()
         track(active, z[active], true)
         smooth = np.zeros(nw, dtype=bool)
         moved = np.zeros(nw, dtype=bool)
@@ -198,20 +218,23 @@ def batched_newton(evaluate, z0, *, sharpness, max_newton: int = 8, rtol: float 
                                                         step[moving], slope[moving], separation[moving])
             alpha = np.ones(active.size)
             accepted = np.zeros(active.size, dtype=bool)
-            fn, gn, Hn, sn = f.copy(), g.copy(), H.copy(), separation.copy()
+            # only the accepted rows are kept below
+            fn, gn, Hn, sn = np.empty_like(f), np.empty_like(g), np.empty_like(H), np.empty_like(separation)
             todo = np.arange(active.size)
             for _ls in range(_MAX_BACKTRACKS):
                 if todo.size == 0:
                     break
                 rows = active[todo]
                 trial = np.clip(z[rows] + alpha[todo, None] * step[todo], lower, upper)
-                ft, gt, Ht, tt, st = evaluate(rows, trial, t)
+                ft, tt, st, derivatives = evaluate(rows, trial, t)
                 track(rows, trial, tt)
                 ok = ft <= f[todo] + _ARMIJO * alpha[todo] * slope[todo]
                 sel = todo[ok]
                 z[active[sel]] = trial[ok]
                 moved[active[sel]] = True
-                fn[sel], gn[sel], Hn[sel], sn[sel] = ft[ok], gt[ok], Ht[ok], st[ok]
+                if sel.size:
+                    fn[sel], sn[sel] = ft[ok], st[ok]
+                    gn[sel], Hn[sel] = derivatives(None if sel.size == ok.size else np.flatnonzero(ok))
                 accepted[sel] = True
                 todo = todo[~ok]
                 alpha[todo] *= _BACKTRACK
@@ -235,7 +258,8 @@ def _stationary_at(evaluate, rows, z, t, rtol, track):
     out = np.zeros(z.shape[0], dtype=bool)
     if rows.size == 0:
         return out
-    _, g, H, true, _ = evaluate(rows, z[rows], t)
+    _, true, _, derivatives = evaluate(rows, z[rows], t)
+    g, H = derivatives()
     track(rows, z[rows], true)
     out[rows] = np.einsum("ki,ki->k", _newton_direction(g, H), g) >= -rtol
     return out
@@ -258,8 +282,8 @@ def newton_dscaled_norm(scaling: DScaling, M, x0, *, sharpness, max_newton: int 
     pad = np.zeros((1, 1))
 
     def evaluate(rows, z, t, eigen=None):
-        return gram.evaluate(M[rows], np.concatenate([z, np.broadcast_to(pad, (z.shape[0], 1))], axis=1), t,
-                             eigen=eigen)
+        return gram.values(M[rows], np.concatenate([z, np.broadcast_to(pad, (z.shape[0], 1))], axis=1), t,
+                           eigen=eigen)
 
     first = None
     if start_eigen is not None and np.all(x0[:, -1] == 0):

@@ -82,6 +82,14 @@ class _DGNewton:
 
     def evaluate(self, M, x, g, t, scale):
         """(f, ∇f, ∇²f, λ_max, (λ₂ − λ_max)/scale) w.r.t. (x[:, :-1], g), x (nw, b), g (nw, q)."""
+        f, c, separation, derivatives = self.values(M, x, g, t, scale)
+        grad, hess = derivatives()
+        return f, grad, hess, c, separation
+
+    def values(self, M, x, g, t, scale):
+        """(f, λ_max, (λ₂ − λ_max)/scale, derivatives) as :meth:`evaluate`, where
+        ``derivatives(sel=None)`` returns (∇f, ∇²f) of the rows ``sel`` (all if None) from this
+        evaluation's eigendecomposition: a line search needs them only where it accepts."""
         N = self.dsc.scaled(M, x)
         G = self.gsc.matrix(g)
         NH = np.conj(np.swapaxes(N, 1, 2))
@@ -90,6 +98,19 @@ class _DGNewton:
         r = (t / scale)[:, None]
         e = np.exp(r * (lam - c[:, None]))
         F = np.sum(e, axis=1)
+        rf = r[:, 0]
+        f = c + np.log(F) / rf
+        separation = (lam[:, -2] - c) / scale if lam.shape[1] > 1 else np.full(c.shape, -np.inf)
+
+        def derivatives(sel=None):
+            if sel is None:
+                return self._derivatives(N, G, lam, V, r, e, F)
+            return self._derivatives(N[sel], G[sel], lam[sel], V[sel], r[sel], e[sel], F[sel])
+
+        return f, c, separation, derivatives
+
+    def _derivatives(self, N, G, lam, V, r, e, F):
+        """(∇f, ∇²f) from the eigendecomposition (λ, V) of H and the weights e = exp(r(λ − λ_max))."""
         psi = r * e
         gap = np.abs(lam[:, :, None] - lam[:, None, :])
         emax = np.maximum(e[:, :, None], e[:, None, :])
@@ -107,15 +128,16 @@ class _DGNewton:
         n_all = p + len(g_rows)
         # first derivatives of H in its eigenbasis, each R + Rᴴ: H_i from R = Z_iᴴZ + jG̃ᵥZ_i,
         # H_k from R = j·(conj V[col_k]) ⊗ Z[row_k]
-        D1 = np.empty((x.shape[0], n_all, n, n), dtype=complex)
+        nw = N.shape[0]
+        D1 = np.empty((nw, n_all, n, n), dtype=complex)
         for i, Zk in enumerate(Zi):
             D1[:, i] = _hermitian_sum(np.conj(np.swapaxes(Zk, 1, 2)) @ Z + 1j * (Gt @ Zk))
         for k, (Vk, row) in enumerate(zip(Vc, g_rows)):
             D1[:, p + k] = _hermitian_sum(1j * (Vk[:, :, None] * Z[:, row, None, :]))
         grad_F = np.einsum("kia,ka->ki", np.diagonal(D1, axis1=2, axis2=3).real, psi)
         # Σ_ab ψ^[1]_ab (H_i)_ab (H_j)_ba with (H_j)_ba = conj((H_j)_ab): one batched product
-        flat = D1.reshape(x.shape[0], n_all, n * n)
-        hess_F = np.real((flat * psi1.reshape(x.shape[0], 1, n * n)) @ np.conj(np.swapaxes(flat, 1, 2)))
+        flat = D1.reshape(nw, n_all, n * n)
+        hess_F = np.real((flat * psi1.reshape(nw, 1, n * n)) @ np.conj(np.swapaxes(flat, 1, 2)))
         for i in range(p):
             for j in range(i, p):
                 Zij = ((self.S[i] * self.S[j]) * N) @ V
@@ -130,11 +152,9 @@ class _DGNewton:
                 hess_F[:, i, p + k] += second
                 hess_F[:, p + k, i] += second
         rf = r[:, 0]
-        f = c + np.log(F) / rf
         grad = grad_F / (rf * F)[:, None]
         hess = hess_F / (rf * F)[:, None, None] - rf[:, None, None] * grad[:, :, None] * grad[:, None, :]
-        separation = (lam[:, -2] - c) / scale if lam.shape[1] > 1 else np.full(c.shape, -np.inf)
-        return f, grad, hess, c, separation
+        return grad, hess
 
 
 def _hermitian_sum(R: np.ndarray) -> np.ndarray:
@@ -171,15 +191,21 @@ def _newton_dg(structure, M, x0_d, y0, gunit, top0, sharpness):
             y = zs[:, p:]
             gp, cosh = gunit[k, None] * np.sinh(y), gunit[k, None] * np.cosh(y)
             x = np.concatenate([zs[:, :p], np.zeros((zs.shape[0], 1))], axis=1)
-            f, grad, hess, true, separation = dg.evaluate(M[k], x, gp, tt, scale[k] * scale0[k])
+            f, true, separation, derivatives = dg.values(M[k], x, gp, tt, scale[k] * scale0[k])
             unit = scale0[k]
-            grad_g = grad[:, p:].copy()
-            grad[:, p:] *= cosh
-            hess[:, p:, :] *= cosh[:, :, None]
-            hess[:, :, p:] *= cosh[:, None, :]
-            diag = np.arange(p, grad.shape[1])
-            hess[:, diag, diag] += grad_g * gp
-            return f / unit, grad / unit[:, None], hess / unit[:, None, None], true / unit, separation
+
+            def in_units(sel=None):
+                grad, hess = derivatives(sel)
+                gs, cs, us = (gp, cosh, unit) if sel is None else (gp[sel], cosh[sel], unit[sel])
+                grad_g = grad[:, p:].copy()
+                grad[:, p:] *= cs
+                hess[:, p:, :] *= cs[:, :, None]
+                hess[:, :, p:] *= cs[:, None, :]
+                diag = np.arange(p, grad.shape[1])
+                hess[:, diag, diag] += grad_g * gs
+                return grad / us[:, None], hess / us[:, None, None]
+
+            return f / unit, true / unit, separation, in_units
 
         val, z[rows], done = batched_newton(evaluate, z[rows], sharpness=(t,), stop_below=np.full(rows.size, -1e-12),
                                             lower=lower, upper=upper)
