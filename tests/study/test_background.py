@@ -14,7 +14,7 @@ import pytest
 from robustfdi.errors import BackgroundWorkerError, PresetError
 from robustfdi.preset import load_preset
 from robustfdi.study import figures as figs
-from robustfdi.study.background import Background, import_modules, worth_a_second_process
+from robustfdi.study.background import FORKED_NAME, Background, can_fork, import_modules, worth_a_second_process
 from robustfdi.study.pitch_axis import run_study
 
 
@@ -33,7 +33,7 @@ def _alive(pid: int) -> bool:
 
 def _background_workers(parent: int | None = None) -> list[int]:
     """PIDs of the children of ``parent`` (default: this process) running the background
-    worker (Linux /proc)."""
+    worker, spawned (its command line) or forked (its process name) (Linux /proc)."""
     if not Path("/proc/self/status").exists():
         pytest.skip("listing child processes needs Linux /proc")
     parent = os.getpid() if parent is None else parent
@@ -42,9 +42,11 @@ def _background_workers(parent: int | None = None) -> list[int]:
         if entry.name.isdigit():
             try:
                 status, cmdline = (entry / "status").read_text(), (entry / "cmdline").read_bytes()
+                name = (entry / "comm").read_bytes().strip()
             except OSError:
                 continue
-            if f"\nPPid:\t{parent}\n" in status and b"robustfdi.study.background" in cmdline:
+            if f"\nPPid:\t{parent}\n" in status and (b"robustfdi.study.background" in cmdline
+                                                        or name == FORKED_NAME):
                 pids.append(int(entry.name))
     return pids
 
@@ -139,19 +141,25 @@ def test_figures_after_the_worker_died_are_drawn_here(tmp_path):
     assert path.read_bytes() == late.read_bytes() == inline.read_bytes()
 
 
-def test_task_exceptions_keep_their_type_and_a_dead_worker_is_named():
+@pytest.mark.parametrize("fork", [False, True])
+def test_task_exceptions_keep_their_type_and_a_dead_worker_is_named(fork):
     """A task's exception keeps its type; the worker's death fails the task it was running."""
-    with Background() as worker:
+    if fork and not can_fork():
+        pytest.skip("this process cannot fork a worker")
+    with Background(fork=fork) as worker:
         value = worker.submit(sorted, [3, 1, 2])
         failing = worker.submit(load_preset, "no-such-preset")
-        local = worker.submit(_double, 2)  # defined in this test file, which the worker cannot import
+        local = worker.submit(_double, 2)  # defined in this test file: a fork holds it, a fresh worker cannot import it
         _until_taken(worker)
         assert value.result() == [1, 2, 3]
         with pytest.raises(PresetError, match="no-such-preset") as raised:
             failing.result()
         assert "load_preset" in str(raised.value.__cause__)  # the worker's traceback
-        with pytest.raises(ModuleNotFoundError, match="test_background"):
-            local.result()
+        if fork:
+            assert local.result() == 4
+        else:
+            with pytest.raises(ModuleNotFoundError, match="test_background"):
+                local.result()
         with pytest.raises(BackgroundWorkerError, match="do not pickle"):
             worker.submit(sorted, [lambda: 0])
         running = worker.submit(time.sleep, 60.0)
@@ -173,10 +181,11 @@ def test_worker_stops_when_the_block_raises():
     assert not _alive(pid)
 
 
-def test_worker_exits_when_its_parent_is_killed(tmp_path):
+@pytest.mark.parametrize("fork", [False, True])
+def test_worker_exits_when_its_parent_is_killed(tmp_path, fork):
     """SIGKILL leaves the parent no chance to clean up: the worker sees its stdin close."""
     script = ("import sys, time\nfrom robustfdi.study.background import Background\n"
-              "worker = Background()\nprint(worker.pid, flush=True)\ntime.sleep(60)\n")
+              f"worker = Background(fork={fork})\nprint(worker.pid, flush=True)\ntime.sleep(60)\n")
     parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True,
                               env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
     worker_pid = int(parent.stdout.readline())
@@ -230,6 +239,32 @@ def test_ctrl_c_on_reproduce_exits_130_and_leaves_no_worker(tmp_path):
     assert not _alive(workers[0])
     results = json.loads((tmp_path / "results.json").read_text())
     assert results["status"] == "interrupted" and "fig3" in results["figures"]
+
+
+def test_a_forked_worker_only_from_a_single_thread():
+    """A thread (Python or native, e.g. a BLAS pool) could hold a lock a fork would wait on
+    forever: with one running, the worker is a fresh interpreter."""
+    if not Path("/proc/self/task").exists() or not hasattr(os, "fork"):
+        pytest.skip("counting threads needs Linux /proc")
+    import threading
+
+    single = len(os.listdir("/proc/self/task")) == 1
+    assert can_fork() == single
+    release = threading.Event()
+    thread = threading.Thread(target=release.wait)
+    thread.start()
+    try:
+        assert not can_fork()
+        with Background() as worker:
+            assert b"robustfdi.study.background" in Path(f"/proc/{worker.pid}/cmdline").read_bytes()
+            assert worker.submit(sorted, [2, 1]).result() == [1, 2]
+    finally:
+        release.set()
+        thread.join()
+    if single:
+        with Background() as worker:
+            assert worker.submit(_double, 21).result() == 42  # the fork holds this test module
+            assert Path(f"/proc/{worker.pid}/comm").read_bytes().strip() == FORKED_NAME
 
 
 def test_a_busy_or_single_cpu_machine_draws_inline(monkeypatch):

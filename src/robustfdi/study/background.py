@@ -29,6 +29,7 @@ from __future__ import annotations
 import collections
 import os
 import pickle
+import signal
 import subprocess
 import sys
 import threading
@@ -71,6 +72,88 @@ def worth_a_second_process(*, min_cpus: int = 2, min_idle_cpus: float = 0.5) -> 
     return load <= cpus - min_idle_cpus
 
 
+def can_fork() -> bool:
+    """Whether a worker may be a fork of this process: POSIX ``fork`` and this process runs
+    a single thread, native ones included (Linux ``/proc/self/task``; a BLAS or other
+    thread pool, or a Python thread, could hold a lock the child would wait on forever)."""
+    if not hasattr(os, "fork") or sys.platform == "darwin":  # macOS: system libraries are not fork-safe
+        return False
+    try:
+        return len(os.listdir("/proc/self/task")) == 1
+    except OSError:
+        return False
+
+
+#: The forked worker's process name (Linux ``/proc/<pid>/comm``; its command line is the caller's).
+FORKED_NAME = b"robustfdi-bg"
+
+
+class _ForkedWorker:
+    """A worker forked from the caller, with the part of ``subprocess.Popen``'s interface
+    :class:`Background` uses (``stdin``/``stdout`` pipes, ``pid``, ``poll``, ``kill``, ``wait``).
+
+    The child leaves the caller's session (Ctrl-C in the terminal reaches the caller only),
+    sends its ``print`` output to stderr, serves tasks as the spawned worker does
+    (:func:`_serve`) and ends with ``os._exit``: it never returns into the caller's code,
+    nor runs its exit handlers."""
+
+    def __init__(self):
+        tasks_read, tasks_write = os.pipe()
+        answers_read, answers_write = os.pipe()
+        sys.stdout.flush()  # else the child would write the caller's buffered output again
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:  # the worker
+            code = 0
+            try:
+                os.close(tasks_write)
+                os.close(answers_read)
+                os.setsid()
+                _name_process(FORKED_NAME)
+                os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
+                with os.fdopen(tasks_read, "rb") as tasks, os.fdopen(answers_write, "wb") as answers:
+                    _serve(tasks, answers)
+            except BaseException:  # noqa: BLE001  (the caller sees the closed pipe)
+                code = 1
+            finally:
+                os._exit(code)
+        os.close(tasks_read)
+        os.close(answers_write)
+        self.pid = pid
+        self.stdin = os.fdopen(tasks_write, "wb")
+        self.stdout = os.fdopen(answers_read, "rb")
+        self.returncode = None
+        self._reaping = threading.Lock()
+
+    def poll(self):
+        return self._reap(os.WNOHANG)
+
+    def wait(self):
+        return self._reap(0)
+
+    def _reap(self, options: int):
+        with self._reaping:  # the dispatcher and the caller may both wait
+            if self.returncode is None:
+                pid, status = os.waitpid(self.pid, options)
+                if pid:
+                    self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def kill(self):
+        if self.returncode is None:
+            os.kill(self.pid, signal.SIGKILL)
+
+
+def _name_process(name: bytes) -> None:
+    """Set this process's name (Linux prctl PR_SET_NAME; elsewhere nothing)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(15, name, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
 class _RemoteTraceback(Exception):
     """The worker's traceback text, chained as the cause of a task's re-raised exception."""
 
@@ -89,6 +172,11 @@ class Pending:
         worker has not started yet runs here, in the caller, which would only wait."""
         return self._background._result(self._id, self.name)
 
+    def discard(self) -> None:
+        """The value is not wanted: a task not started is dropped, one running is not
+        waited for when the worker closes (its answer is thrown away)."""
+        self._background._discard(self._id)
+
 
 class Background:
     """One worker process running submitted calls in order (see the module docstring).
@@ -97,16 +185,24 @@ class Background:
     caller can take back those not started: :meth:`drain` runs them in the caller, the
     last submitted first, while the worker goes on from the front.  ``preload``: modules
     the worker imports first (while the caller goes on), so its first task does not wait
-    for them.
+    for them.  ``fork``: start the worker as a fork of the caller (:func:`can_fork`: it
+    then holds every module the caller has imported, and starts in milliseconds instead
+    of importing them again, 1-2.5 s CPU for the study's tasks); None (default): where
+    :func:`can_fork` says it is safe, else a fresh interpreter.
     """
 
-    def __init__(self, *, preload: tuple[str, ...] = ()):
-        package_root = str(Path(__file__).resolve().parents[2])  # the worker imports this robustfdi
-        self._process = subprocess.Popen([sys.executable, "-P", "-c", _BOOTSTRAP, package_root],
-                                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, start_new_session=True)
+    def __init__(self, *, preload: tuple[str, ...] = (), fork: bool | None = None):
+        if fork or (fork is None and can_fork()):
+            self._process = _ForkedWorker()
+        else:
+            package_root = str(Path(__file__).resolve().parents[2])  # the worker imports this robustfdi
+            self._process = subprocess.Popen([sys.executable, "-P", "-c", _BOOTSTRAP, package_root],
+                                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, start_new_session=True)
         self._lock = threading.Condition()
         self._queued: collections.deque = collections.deque()  # (task_id, name, pickled call), not yet sent
         self._answers: dict[int, tuple] = {}  # task_id -> ("value", v) | ("raised", exc, traceback) | ("worker", msg)
+        self._discarded: set[int] = set()  # tasks whose answers nobody waits for
+        self._in_flight = None  # the task_id the worker is running
         self._next_id = 0
         self._closing = False
         self._dispatcher = threading.Thread(target=self._dispatch, name="robustfdi-background", daemon=True)
@@ -120,6 +216,14 @@ class Background:
 
     def submit(self, function, *args, **kwargs) -> Pending:
         """Queue ``function(*args, **kwargs)`` (a module-level function; arguments picklable)."""
+        return self._submit(function, args, kwargs, first=False)
+
+    def submit_first(self, function, *args, **kwargs) -> Pending:
+        """As :meth:`submit`, but ahead of every task not yet started (work on the study's
+        critical path overtakes the figures queued before it)."""
+        return self._submit(function, args, kwargs, first=True)
+
+    def _submit(self, function, args, kwargs, *, first: bool) -> Pending:
         name = function.__qualname__
         if self._closing:
             raise BackgroundWorkerError(f"background process closed: cannot run {name}")
@@ -129,7 +233,10 @@ class Background:
             raise BackgroundWorkerError(f"{name}: its arguments do not pickle ({type(exc).__name__}: {exc})") from exc
         with self._lock:
             task_id, self._next_id = self._next_id, self._next_id + 1
-            self._queued.append((task_id, name, call))
+            if first:
+                self._queued.appendleft((task_id, name, call))
+            else:
+                self._queued.append((task_id, name, call))
             self._lock.notify_all()
         return Pending(self, task_id, name)
 
@@ -147,6 +254,7 @@ class Background:
                     if not self._queued:
                         return
                     task, sent = self._queued.popleft(), False
+                    self._in_flight = task[0]
                 task_id, name, call = task
                 pickle.dump((task_id, call), self._process.stdin, protocol=pickle.HIGHEST_PROTOCOL)
                 self._process.stdin.flush()
@@ -158,8 +266,11 @@ class Background:
                     answer = ("worker", f"{name}: the background process's answer does not unpickle "
                                         f"({type(exc).__name__}: {exc})")
                 with self._lock:
-                    self._answers[answer_id] = answer
-                    task = None
+                    if answer_id in self._discarded:
+                        self._discarded.discard(answer_id)
+                    else:
+                        self._answers[answer_id] = answer
+                    task = self._in_flight = None
                     self._lock.notify_all()
         except BaseException as exc:  # noqa: BLE001  (the worker died: its task's error)
             if task is not None and not sent:  # the worker never had it: the caller runs it
@@ -194,6 +305,16 @@ class Background:
             self._lock.notify_all()
         if interrupted is not None:
             raise interrupted
+
+    def _discard(self, task_id: int) -> None:
+        with self._lock:
+            queued = next((task for task in self._queued if task[0] == task_id), None)
+            if queued is not None:
+                self._queued.remove(queued)
+            elif task_id not in self._answers:
+                self._discarded.add(task_id)
+            self._answers.pop(task_id, None)
+            self._lock.notify_all()
 
     def drain(self) -> None:
         """Run every task the worker has not started in the caller, the newest first."""
@@ -235,11 +356,15 @@ class Background:
         """Let the worker finish what is queued (waiting at most ``timeout_s``; None: as
         long as that takes), then stop it.  An idle worker is killed rather than left to
         tear its interpreter down: it holds nothing unwritten (a task answers only once
-        it is complete), and its exit took up to 2 s on the loaded machine.  Idempotent."""
+        it is complete), and its exit took up to 2 s on the loaded machine.  A running task
+        whose value was discarded (:meth:`Pending.discard`), with nothing queued after it,
+        is not waited for.  Idempotent."""
         with self._lock:
             self._closing = True
             self._lock.notify_all()
-        self._dispatcher.join(timeout_s)
+            only_discarded_left = not self._queued and self._in_flight in self._discarded
+        if not only_discarded_left:
+            self._dispatcher.join(timeout_s)
         self.terminate()
 
     def terminate(self) -> None:

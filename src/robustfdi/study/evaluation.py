@@ -123,7 +123,7 @@ def closed_loop_residual_noise(system, residuals, model) -> list[float]:
 
 
 def evaluate(plant, controller, filters: dict, main: str, preset: dict, limits: dict, out_dir: Path, *,
-             checked=None, noise_model=None, keep_runs: dict | None = None):
+             checked=None, noise_model=None, keep_runs: dict | None = None, nonlinear=None):
     """Run the scenarios; returns ``(metrics, closed_loop_info, checks, figures)``.
 
     ``filters`` maps variant names to detection filters; ``main`` names the one the
@@ -134,7 +134,10 @@ def evaluate(plant, controller, filters: dict, main: str, preset: dict, limits: 
     receives the main loop's ``components`` and its ``system``, the noise-free fault ``scenario`` and its
     ``linear`` and ``nonlinear`` runs (altitude held), for a diagnosis of the
     ``nonlinear_vs_linear`` check without simulating them again
-    (:func:`robustfdi.study.nonlinear_deviation.diagnose`).
+    (:func:`robustfdi.study.nonlinear_deviation.diagnose`).  ``nonlinear``: the main loop's
+    nonlinear run of the noise-free fault scenario (altitude held) if already made, or a
+    function returning it (a run made in a background process meanwhile,
+    :class:`robustfdi.study.nonlinear_runs.NonlinearRuns`); None: it is made here.
     """
     checked = set(filters if checked is None else checked) | {main}
     noise = noise_std(plant)
@@ -143,18 +146,47 @@ def evaluate(plant, controller, filters: dict, main: str, preset: dict, limits: 
     system = closed_loop(components)
     abscissa = float(np.max(np.linalg.eigvals(np.asarray(system.A, dtype=float)).real))
     runs = {name: simulate_linear(components, scenario, system) for name, scenario in scenarios.items()}
-    # altitude held at the trim's, as in the linear model (the paper's 4-state airframe):
-    # the check measures the nonlinearity, not that modelling assumption (docs/VALIDATION.md)
-    nonlinear = simulate_nonlinear(components, scenarios["faults"], plant.trim_point, hold_altitude=True)
-    if keep_runs is not None:
-        keep_runs.update(components=components, system=system, scenario=scenarios["faults"],
-                         linear=runs["faults"], nonlinear=nonlinear)
     elevator_trim = plant.trim_point.elevator_deg
     residuals = components.residual_signals  # residual_<fault name>, in fault order
     fault_signal = dict(zip(residuals, ("f_elevator", "f_q")))
     switches = {"f_elevator": scenarios["faults"].elevator_fault.times,
                 "f_q": scenarios["faults"].q_sensor_fault.times}
     transient = limits["residual_transient_s"]
+    # The linear work first, the nonlinear run last: one flown in a background process
+    # (``nonlinear`` a function) gets the most time to finish.
+    # Both filter variants side by side: the 4-state design sees the actuator and sensor
+    # dynamics as a model mismatch, which leaks pilot commands into its residuals.
+    variants, variant_runs = {}, {}
+    for name, detection in filters.items():
+        loop = loop_components(plant, controller, detection)
+        variant_system = system if name == main else closed_loop(loop)
+        pilot_only = simulate_linear(loop, scenarios["doublet"], variant_system)
+        faulty = variant_runs[name] = simulate_linear(loop, scenarios["faults"], variant_system)
+        variants[name] = {"order": int(detection.residual_generator.nstates), "checked": name in checked,
+                          **{f"command_leakage_{r}_peak": _peak(pilot_only[r]) for r in residuals},
+                          **_residual_errors(faulty, residuals, fault_signal, switches, transient)}
+        if noise_model is not None:
+            variants[name]["noise_std_lowpassed"] = closed_loop_residual_noise(variant_system, residuals,
+                                                                                noise_model)
+    # The decision logic's uncertainty bound needs a filter that decouples the command
+    # exactly (fdi.guaranteed): the main filter, unless that is the paper's 4-state one.
+    fdi_variant = "augmented" if main == "four_state" and "augmented" in filters else main
+    fdi_record, fdi_figures = fdi_statistics(plant, loop_components(plant, controller, filters[fdi_variant]),
+                                             scenarios, noise, preset["fdi"], out_dir)
+    # altitude held at the trim's, as in the linear model (the paper's 4-state airframe):
+    # the check measures the nonlinearity, not that modelling assumption (docs/VALIDATION.md)
+    if nonlinear is None:
+        nonlinear = simulate_nonlinear(components, scenarios["faults"], plant.trim_point, hold_altitude=True)
+    else:
+        nonlinear = nonlinear() if callable(nonlinear) else nonlinear
+        faults = runs["faults"]
+        if nonlinear.scenario != "faults" or not np.array_equal(nonlinear.t, faults.t) or not all(
+                np.array_equal(nonlinear[s], faults[s]) for s in ("r", "f_elevator", "f_q")):
+            raise InputError(f"nonlinear: a run of scenario {nonlinear.scenario!r} with {len(nonlinear.t)} samples, "
+                             "expected one of the preset's fault scenario (same samples, command and faults)")
+    if keep_runs is not None:
+        keep_runs.update(components=components, system=system, scenario=scenarios["faults"],
+                         linear=runs["faults"], nonlinear=nonlinear)
 
     command = scenarios["doublet"].command
     edges = edge_responses(runs["doublet"].t, runs["doublet"]["q"], command.times, command.levels,
@@ -173,26 +205,7 @@ def evaluate(plant, controller, filters: dict, main: str, preset: dict, limits: 
             entry.update(_residual_errors(run, residuals, fault_signal, switches, transient))
     deviation = relative_deviation(nonlinear, runs["faults"], ("q", "alpha", "elevator", *residuals))
     metrics["nonlinear_vs_linear"] = {"relative_max_deviation": deviation}
-    # Both filter variants side by side: the 4-state design sees the actuator and sensor
-    # dynamics as a model mismatch, which leaks pilot commands into its residuals.
-    variants, variant_runs = {}, {}
-    for name, detection in filters.items():
-        loop = loop_components(plant, controller, detection)
-        variant_system = system if name == main else closed_loop(loop)
-        pilot_only = simulate_linear(loop, scenarios["doublet"], variant_system)
-        faulty = variant_runs[name] = simulate_linear(loop, scenarios["faults"], variant_system)
-        variants[name] = {"order": int(detection.residual_generator.nstates), "checked": name in checked,
-                          **{f"command_leakage_{r}_peak": _peak(pilot_only[r]) for r in residuals},
-                          **_residual_errors(faulty, residuals, fault_signal, switches, transient)}
-        if noise_model is not None:
-            variants[name]["noise_std_lowpassed"] = closed_loop_residual_noise(variant_system, residuals,
-                                                                                noise_model)
     metrics["filter_variants"] = variants
-    # The decision logic's uncertainty bound needs a filter that decouples the command
-    # exactly (fdi.guaranteed): the main filter, unless that is the paper's 4-state one.
-    fdi_variant = "augmented" if main == "four_state" and "augmented" in filters else main
-    fdi_record, fdi_figures = fdi_statistics(plant, loop_components(plant, controller, filters[fdi_variant]),
-                                             scenarios, noise, preset["fdi"], out_dir)
     metrics["fdi_statistics"] = {"filter_variant": fdi_variant, **fdi_record}
 
     peak_elevator = max(entry["peak_elevator_absolute_deg"] for entry in metrics.values()

@@ -128,6 +128,12 @@ class BackgroundFigures:
         self._pending: list = []  # (path, Pending), in submission order
         self._token = None
 
+    @property
+    def background(self):
+        """The worker (:class:`robustfdi.study.background.Background`), which may also run
+        other tasks of the study."""
+        return self._background
+
     def submit(self, figure: Figure, path: Path) -> bool:
         """Queue ``figure`` for ``path``; False if it does not pickle (the caller draws it)."""
         try:

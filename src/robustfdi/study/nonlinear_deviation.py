@@ -97,8 +97,20 @@ class NonlinearDeviation:
                 "residual_static_rows": dict(self.residual_static_rows), "cause": self.cause}
 
 
+#: The amplitude factor of the diagnosis's second pair of runs (``diagnose(scale=...)``).
+DIAGNOSIS_SCALE = 0.5
+
+
 def _scaled(signal: PiecewiseConstant, scale: float) -> PiecewiseConstant:
     return PiecewiseConstant(signal.times, tuple(scale * level for level in signal.levels))
+
+
+def scaled_scenario(scenario, scale: float = DIAGNOSIS_SCALE):
+    """``scenario`` with every exogenous amplitude (command, both faults) times ``scale``:
+    the scenario of the diagnosis's second pair of runs."""
+    return replace(scenario, command=_scaled(scenario.command, scale),
+                   elevator_fault=_scaled(scenario.elevator_fault, scale),
+                   q_sensor_fault=_scaled(scenario.q_sensor_fault, scale))
 
 
 def _require_run(label, run, scenario):
@@ -128,9 +140,9 @@ def flight_path_excursion(simulation, trim_point) -> dict:
             "min_altitude_change_ft": float(altitude.min()), "altitude_ft": altitude}
 
 
-def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_tol: float = 0.25,
+def diagnose(components, scenario, trim_point, *, scale: float = DIAGNOSIS_SCALE, exponent_tol: float = 0.25,
              superposition_rtol: float = 1e-3, path=None, linear=None, nonlinear=None,
-             system=None) -> tuple[NonlinearDeviation, object]:
+             system=None, nonlinear_scaled=None) -> tuple[NonlinearDeviation, object]:
     """Diagnose the nonlinear-vs-linear departure of ``scenario`` (noise free) for the loop
     ``components`` (``sim.LoopComponents``) at ``trim_point``.
 
@@ -139,7 +151,9 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
     altitude held, as the study's check runs them); the nonlinear one must carry its
     ``simulation`` (the states).  Given, they are used as they are, and only the
     ``scale`` pair is simulated; None: both are simulated here.  ``system``: the loop's
-    ``sim.closed_loop(components)`` if already built.
+    ``sim.closed_loop(components)`` if already built.  ``nonlinear_scaled``: the nonlinear
+    run of :func:`scaled_scenario` ``(scenario, scale)`` (altitude held) if already made,
+    or a function returning it (e.g. a run made in a background process meanwhile).
 
     ``scale`` in (0, 1): the amplitude factor of the second pair of runs.
     ``exponent_tol``: a signal's departure counts as second order when its exponent is
@@ -156,9 +170,7 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
     if scenario.noise is not None:
         raise InputError(f"scenario {scenario.name!r} has sensor noise: the diagnosis needs a noise-free run")
     signals = ("q", "alpha", "elevator", *components.residual_signals)
-    small = replace(scenario, command=_scaled(scenario.command, scale),
-                    elevator_fault=_scaled(scenario.elevator_fault, scale),
-                    q_sensor_fault=_scaled(scenario.q_sensor_fault, scale))
+    small = scaled_scenario(scenario, scale)
     system = closed_loop(components) if system is None else system
     linear = simulate_linear(components, scenario, system) if linear is None else linear
     if nonlinear is None:
@@ -171,12 +183,7 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
                          "simulation with the states), got "
                          + ("no simulation" if simulation is None else "a run with the altitude free"))
     states = np.asarray(simulation.states)
-    linear_small = simulate_linear(components, small, system)
-    nonlinear_small = simulate_nonlinear(components, small, trim_point, hold_altitude=True)
     full = relative_deviation(nonlinear, linear, signals)
-    reduced = relative_deviation(nonlinear_small, linear_small, signals)
-    exponent = {s: float(math.log(full[s] / reduced[s]) / math.log(1.0 / scale))
-                if full[s] > 0 and reduced[s] > 0 else float("nan") for s in signals}
     deflection = nonlinear["elevator"] - nonlinear["f_elevator"]
     # the actuator law at the samples, and the mean slope between them (the controller's
     # fast modes can peak between samples)
@@ -193,6 +200,20 @@ def diagnose(components, scenario, trim_point, *, scale: float = 0.5, exponent_t
     except VerificationError as failure:
         decomposition, split_failure = None, str(failure)
     rejection = elevator_fault_rejection(components)
+    # the scaled pair last: a nonlinear run flown in a background process (``nonlinear_scaled``
+    # a function) gets the most time to finish
+    linear_small = simulate_linear(components, small, system)
+    if nonlinear_scaled is None:
+        nonlinear_small = simulate_nonlinear(components, small, trim_point, hold_altitude=True)
+    else:
+        nonlinear_small = nonlinear_scaled() if callable(nonlinear_scaled) else nonlinear_scaled
+        _require_run("nonlinear_scaled", nonlinear_small, small)
+        if not all(np.array_equal(nonlinear_small[s], linear_small[s]) for s in ("r", "f_elevator", "f_q")):
+            raise InputError(f"nonlinear_scaled: its command and faults are not the scenario's at amplitude "
+                             f"x{scale:g}")
+    reduced = relative_deviation(nonlinear_small, linear_small, signals)
+    exponent = {s: float(math.log(full[s] / reduced[s]) / math.log(1.0 / scale))
+                if full[s] > 0 and reduced[s] > 0 else float("nan") for s in signals}
     limits_idle = rate < ELEVATOR_RATE_LIMIT_DEG_S and position < ELEVATOR_LIMIT_DEG
     second_order = limits_idle and abs(exponent[worst] - 1.0) <= exponent_tol
     if second_order:

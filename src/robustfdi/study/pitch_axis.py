@@ -32,6 +32,7 @@ from robustfdi.study import figures as figs
 from robustfdi.study.evaluation import DEFAULT_LIMITS, evaluate
 from robustfdi.study.paper import DEVIATIONS, PAPER_VALUES, TABLE1_ROWS, comparison
 from robustfdi.study import discretization as sampling
+from robustfdi.study.background import import_modules
 from robustfdi.study import files as sysfiles
 from robustfdi.study.report import json_safe, render_html, statespace_dict, write_json
 
@@ -174,6 +175,10 @@ def run_study(preset: str | Path | Mapping = "paper", out_dir: str | Path = "rob
                      "preset": preset, "paper": PAPER_VALUES, "check_limits": study.limits, "timings_s": {},
                      "checks": [], "comparison": [], "deviations": list(DEVIATIONS)}
     with figs.rendering(background) as renderer:
+        study.objects["background"] = None if renderer is None else renderer.background
+        if renderer is not None and "scenarios" in study.steps:
+            # the worker imports what its nonlinear runs need while this process designs
+            renderer.background.submit(import_modules, ("robustfdi.study.nonlinear_runs",))
         try:
             for step in study.steps:
                 _STEP_FUNCTIONS[step](study)
@@ -346,6 +351,7 @@ def _step_dk(study: _Study):
     if dk.interrupted:
         study.save()
         raise KeyboardInterrupt
+    _start_nonlinear_runs(study)  # before this step's figures: the worker flies first, then draws
     analysis = dk.analysis  # the dense-grid analysis that verified dk.mu_peak
     study.results["mu_dk"] = mu_summary(analysis)
     study.figures["fig4"] = (_figure_mu([("(a) H-infinity controller", study.objects["mu_hinf"]),
@@ -408,9 +414,32 @@ def study_filters(plant, preset: dict, airframe=None) -> tuple[dict, str, object
     return {"noise_optimal": optimal, "augmented": designed.augmented, "four_state": designed.four_state}, main, model
 
 
+def _start_nonlinear_runs(study: _Study):
+    """With a background worker, once the D-K controller exists: design the detection
+    filters now (the fdi step reports them) and hand the scenario stage's nonlinear runs
+    (the check's and the diagnosis's, :mod:`robustfdi.study.nonlinear_runs`) to the worker,
+    which flies them while this process reduces the controller and runs the linear scenarios."""
+    from robustfdi.sim.scenarios import scenarios_from_preset
+    from robustfdi.study.evaluation import loop_components, noise_std
+    from robustfdi.study.nonlinear_deviation import scaled_scenario
+    from robustfdi.study.nonlinear_runs import NonlinearRuns
+
+    worker = study.objects.get("background")
+    if worker is None or "scenarios" not in study.steps or study.objects["trim_point"] is None:
+        return
+    plant = study.objects["plant"]
+    designed = study.objects["designed_filters"] = study_filters(plant, study.preset, study.objects["airframe"])
+    filters, main, _ = designed
+    faults = scenarios_from_preset(study.preset["scenario"], noise_std(plant))["faults"]
+    study.objects["nonlinear_runs"] = NonlinearRuns(
+        loop_components(plant, study.objects["dk"].K, filters[main]), plant.trim_point,
+        {"faults": faults, "faults_scaled": scaled_scenario(faults)}, worker)
+
+
 def _step_fdi(study: _Study):
     study.begin("fdi", "detection filters (eqs. 50-54): noise-optimal exact, 4-state (paper), 7-state")
-    filters, main, model = study_filters(study.objects["plant"], study.preset, study.objects["airframe"])
+    designed = study.objects.pop("designed_filters", None)
+    filters, main, model = designed or study_filters(study.objects["plant"], study.preset, study.objects["airframe"])
     settings = study.preset["fdi"]
     optimal = filters["noise_optimal"]
     study.objects.update(filters=filters, main_filter=main, noise_model=model)
@@ -452,10 +481,11 @@ def _step_scenarios(study: _Study):
     objects = study.objects
     exact = [name for name, info in study.results["fdi"]["variants"].items() if info["exact_in_closed_loop"]]
     runs = {}
+    ahead = objects.get("nonlinear_runs")  # flown by the background worker meanwhile, or None
     metrics, loop, checks, figures = evaluate(objects["plant"], objects["dk"].K, objects["filters"],
                                               objects["main_filter"], study.preset, study.limits,
                                               study.out_dir, checked=exact, noise_model=objects["noise_model"],
-                                              keep_runs=runs)
+                                              keep_runs=runs, nonlinear=ahead and ahead.getter("faults"))
     study.results.update(scenarios=metrics, closed_loop=loop, checks=[c.to_dict() for c in checks])
     statistics = metrics["fdi_statistics"]
     if statistics["filter_variant"] == objects["main_filter"] and "decision_logic" in statistics:
@@ -463,20 +493,24 @@ def _step_scenarios(study: _Study):
     study.figures.update(figures)
     failed = [c.name for c in checks if not c.passed]
     if "nonlinear_vs_linear" in failed:
-        _diagnose_nonlinear_deviation(study, runs)
+        _diagnose_nonlinear_deviation(study, runs, ahead and ahead.getter("faults_scaled"))
+    if ahead is not None:
+        ahead.discard()
     study.done("scenarios", f"settling {metrics['doublet']['settling_time_s']:.2f} s; checks failed: "
                             f"{', '.join(failed) or 'none'}")
 
 
-def _diagnose_nonlinear_deviation(study: _Study, runs: dict):
+def _diagnose_nonlinear_deviation(study: _Study, runs: dict, nonlinear_scaled=None):
     """Why the nonlinear run departs from the linear one (``study.nonlinear_deviation``):
     run only when the check fails.  ``runs``: the check's loop, scenario and runs
-    (``evaluate(keep_runs=...)``), so only the half-amplitude pair is simulated anew."""
+    (``evaluate(keep_runs=...)``), so only the half-amplitude pair is simulated anew
+    (its nonlinear run by ``nonlinear_scaled()`` if given: flown in the background)."""
     from robustfdi.study.nonlinear_deviation import diagnose
 
     diagnosis, path = diagnose(runs["components"], runs["scenario"], study.objects["plant"].trim_point,
                                path=study.out_dir / "nonlinear_deviation.png", linear=runs["linear"],
-                               nonlinear=runs["nonlinear"], system=runs["system"])
+                               nonlinear=runs["nonlinear"], system=runs["system"],
+                               nonlinear_scaled=nonlinear_scaled)
     study.results["nonlinear_deviation"] = diagnosis.to_dict()
     study.figures["nonlinear_deviation"] = (path, "Why the nonlinear_vs_linear check fails: " + diagnosis.cause)
     study.progress(f"      nonlinear_vs_linear diagnosed: {diagnosis.cause}")
