@@ -271,6 +271,10 @@ def test_a_busy_or_single_cpu_machine_draws_inline(monkeypatch):
     import robustfdi.study.background as background
 
     monkeypatch.setattr(background, "usable_cpus", lambda: 2)
+    monkeypatch.setattr(background, "can_fork", lambda: True)  # a fork costs no start-up: busy or not
+    monkeypatch.setattr(background.os, "getloadavg", lambda: (3.0, 3.0, 3.0))
+    assert worth_a_second_process()
+    monkeypatch.setattr(background, "can_fork", lambda: False)
     monkeypatch.setattr(background.os, "getloadavg", lambda: (1.2, 1.0, 1.0))
     assert worth_a_second_process()
     monkeypatch.setattr(background.os, "getloadavg", lambda: (1.6, 1.0, 1.0))

@@ -58,13 +58,17 @@ def usable_cpus() -> int:
 
 def worth_a_second_process(*, min_cpus: int = 2, min_idle_cpus: float = 0.5) -> bool:
     """Whether a worker would run beside the caller rather than take CPU from it: at
-    least ``min_cpus`` CPUs are usable and, by the 1-minute load average (where the OS
-    has one), at least ``min_idle_cpus`` of them idle.  On a saturated machine a worker
-    only adds its own start-up (about 0.6 s CPU) to the CPUs the caller competes for:
+    least ``min_cpus`` CPUs are usable and either the worker can be a fork of the caller
+    (:func:`can_fork`: it starts in milliseconds, importing nothing) or, by the 1-minute
+    load average (where the OS has one), at least ``min_idle_cpus`` of them are idle.  On a
+    saturated machine a fresh-interpreter worker only adds its own start-up (about 0.6 s
+    CPU, more with the study's tasks' imports) to the CPUs the caller competes for:
     measured at load 3 on 2 CPUs, the study took 0.8 s longer with it."""
     cpus = usable_cpus()
     if cpus < min_cpus:
         return False
+    if can_fork():
+        return True
     try:
         load = os.getloadavg()[0]
     except (AttributeError, OSError):
