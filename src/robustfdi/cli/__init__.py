@@ -18,6 +18,45 @@ _USER_BLAS_THREADS = "OPENBLAS_NUM_THREADS" in os.environ
 if not _USER_BLAS_THREADS:
     os.environ.update({"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})
 
+
+def _leave_scipy_docstrings_alone() -> None:
+    """Make SciPy keep its functions' docstrings as written instead of rewriting them at import.
+
+    SciPy >= 1.15 parses the docstring of every array-API-aware function when its module
+    is imported (``scipy._lib._array_api.xp_capabilities`` runs numpydoc's ``FunctionDoc``
+    on it to append a support table): 0.35-0.45 s CPU of the 2-2.5 s that every command
+    spends importing python-control, which imports scipy.signal and scipy.stats (measured
+    on the 2-core machine, docs/notes/repro8.md).  A command never shows those docstrings;
+    the functions are the same objects.  Only where SciPy has that hook and scipy.signal
+    is not imported yet; elsewhere nothing changes."""
+    if "scipy.signal" in sys.modules:
+        return
+    try:
+        from scipy._lib import _array_api
+    except ImportError:
+        return
+    if not isinstance(getattr(_array_api, "FunctionDoc", None), type):
+        return
+
+    class _UnchangedDocstring:
+        """What ``xp_capabilities`` needs of a ``FunctionDoc``: a Notes list to append to,
+        and as text a signature line followed by the docstring as written."""
+
+        def __init__(self, function):
+            self._doc = getattr(function, "__doc__", None) or ""
+            self._notes = []
+
+        def __getitem__(self, section):
+            return self._notes
+
+        def __str__(self):
+            return "\n" + self._doc
+
+    _array_api.FunctionDoc = _UnchangedDocstring
+
+
+_leave_scipy_docstrings_alone()
+
 from robustfdi.errors import RobustFDIError  # noqa: E402  (after the BLAS environment)
 from robustfdi.study.blas import set_single_threaded_blas  # noqa: E402
 
