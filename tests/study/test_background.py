@@ -262,8 +262,18 @@ def test_a_forked_worker_only_from_a_single_thread():
         release.set()
         thread.join()
     if single:
+        import matplotlib.pyplot as plt
+
+        figure = plt.figure()  # a GUI backend's figure: its connection is not to be shared
+        try:
+            assert not can_fork()
+        finally:
+            plt.close(figure)
+        assert can_fork()
         with Background() as worker:
-            assert worker.submit(_double, 21).result() == 42  # the fork holds this test module
+            task = worker.submit(_double, 21)
+            _until_taken(worker)  # else result() may run it here
+            assert task.result() == 42  # the fork holds this test module
             assert Path(f"/proc/{worker.pid}/comm").read_bytes().strip() == FORKED_NAME
 
 

@@ -77,10 +77,14 @@ def worth_a_second_process(*, min_cpus: int = 2, min_idle_cpus: float = 0.5) -> 
 
 
 def can_fork() -> bool:
-    """Whether a worker may be a fork of this process: POSIX ``fork`` and this process runs
+    """Whether a worker may be a fork of this process: POSIX ``fork``, this process runs
     a single thread, native ones included (Linux ``/proc/self/task``; a BLAS or other
-    thread pool, or a Python thread, could hold a lock the child would wait on forever)."""
+    thread pool, or a Python thread, could hold a lock the child would wait on forever),
+    and it has no pyplot figure open (whose GUI connection the child would share)."""
     if not hasattr(os, "fork") or sys.platform == "darwin":  # macOS: system libraries are not fork-safe
+        return False
+    pyplot = sys.modules.get("matplotlib.pyplot")
+    if pyplot is not None and pyplot.get_fignums():
         return False
     try:
         return len(os.listdir("/proc/self/task")) == 1
