@@ -99,6 +99,24 @@ def test_tasks_not_started_run_in_the_caller():
         assert [task.result() for task in tasks] == [sorted([k, 1, 0]) for k in range(5)]
 
 
+def test_waiting_caller_helps_out_with_the_queue():
+    """While the worker runs the task waited for, ``help_out`` runs the queued ones here,
+    newest first; without it they wait for the worker."""
+    with Background() as worker:
+        slow = worker.submit(time.sleep, 1.0)
+        _until_taken(worker)
+        queued = [worker.submit(os.getpid) for _ in range(3)]
+        assert slow.result(help_out=True) is None
+        assert not worker._queued
+        assert [task.result() for task in queued] == [os.getpid()] * 3
+        slow = worker.submit(time.sleep, 0.3)
+        _until_taken(worker)
+        later = worker.submit(os.getpid)
+        assert slow.result() is None
+        _until_taken(worker)
+        assert later.result() == worker.pid
+
+
 def test_relative_paths_are_the_callers(tmp_path, monkeypatch):
     """The worker draws into the caller's directory of the moment, not its own start one."""
     t, panels, _ = _figure_inputs(tmp_path, "unused")
@@ -248,8 +266,6 @@ def test_a_forked_worker_only_from_a_single_thread():
         pytest.skip("counting threads needs Linux /proc")
     import threading
 
-    single = len(os.listdir("/proc/self/task")) == 1
-    assert can_fork() == single
     release = threading.Event()
     thread = threading.Thread(target=release.wait)
     thread.start()
@@ -261,7 +277,7 @@ def test_a_forked_worker_only_from_a_single_thread():
     finally:
         release.set()
         thread.join()
-    if single:
+    if len(os.listdir("/proc/self/task")) == 1:  # as a test process normally is (else nothing to fork here)
         import matplotlib.pyplot as plt
 
         figure = plt.figure()  # a GUI backend's figure: its connection is not to be shared

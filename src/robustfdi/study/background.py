@@ -175,10 +175,12 @@ class Pending:
     def __init__(self, background: "Background", task_id: int, name: str):
         self._background, self._id, self.name = background, task_id, name
 
-    def result(self):
+    def result(self, *, help_out: bool = False):
         """The task's value; its exception (re-raised here) if it raised one.  A task the
-        worker has not started yet runs here, in the caller, which would only wait."""
-        return self._background._result(self._id, self.name)
+        worker has not started yet runs here, in the caller, which would only wait.
+        ``help_out``: while the worker runs this one, the caller runs the tasks the worker
+        has not started (the newest first, as :meth:`Background.drain`) instead of idling."""
+        return self._background._result(self._id, self.name, help_out=help_out)
 
     def discard(self) -> None:
         """The value is not wanted: a task not started is dropped, one running is not
@@ -333,17 +335,24 @@ class Background:
                 task = self._queued.pop()
             self._run_here(*task)
 
-    def _result(self, task_id: int, name: str):
-        queued = None
-        with self._lock:
-            while task_id not in self._answers:
-                queued = next((task for task in self._queued if task[0] == task_id), None)
-                if queued is not None:
-                    self._queued.remove(queued)
-                    break
-                if not self._dispatcher.is_alive():  # terminated: the task was dropped
-                    raise BackgroundWorkerError(f"background process stopped before running {name}")
-                self._lock.wait(0.5)
+    def _result(self, task_id: int, name: str, *, help_out: bool = False):
+        while True:
+            queued = other = None
+            with self._lock:
+                while task_id not in self._answers:
+                    queued = next((task for task in self._queued if task[0] == task_id), None)
+                    if queued is not None:
+                        self._queued.remove(queued)
+                        break
+                    if not self._dispatcher.is_alive():  # terminated: the task was dropped
+                        raise BackgroundWorkerError(f"background process stopped before running {name}")
+                    if help_out and self._queued:
+                        other = self._queued.pop()
+                        break
+                    self._lock.wait(0.5)
+            if other is None:
+                break
+            self._run_here(*other)
         if queued is not None:
             self._run_here(*queued)
         with self._lock:

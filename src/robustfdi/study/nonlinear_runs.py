@@ -11,8 +11,10 @@ there, so they fly while this process reduces the controller and runs the linear
 The worker runs the same function on the same numbers: ``control.StateSpace`` does not
 pickle, so the loop travels as its matrices and signal names (:func:`portable_loop`) and is
 rebuilt there (:func:`restore_loop`), exactly.  A run the worker has not started when it is
-asked for is flown in the caller (``Pending.result``); if the worker has died, the run is
-flown in the caller; without a worker every run is flown in the caller when first asked for.
+asked for is flown in the caller (``Pending.result``), and while the worker flies one the
+caller is waiting for, the caller draws the figures queued behind it; if the worker has died,
+the run is flown in the caller; without a worker every run is flown in the caller when first
+asked for.
 """
 
 from __future__ import annotations
@@ -86,7 +88,7 @@ class NonlinearRuns:
         pending = self._pending.pop(name, None)
         if pending is not None:
             try:
-                return pending.result()
+                return pending.result(help_out=True)  # the caller draws queued figures meanwhile
             except BackgroundWorkerError:  # the worker died (not the run's own error): fly it here
                 pass
         return simulate_nonlinear(self._components, self._scenarios[name], self._trim_point, hold_altitude=True)
