@@ -162,8 +162,8 @@ def test_figures_after_the_worker_died_are_drawn_here(tmp_path):
 @pytest.mark.parametrize("fork", [False, True])
 def test_task_exceptions_keep_their_type_and_a_dead_worker_is_named(fork):
     """A task's exception keeps its type; the worker's death fails the task it was running."""
-    if fork and not can_fork():
-        pytest.skip("this process cannot fork a worker")
+    if fork and not hasattr(os, "fork"):
+        pytest.skip("no fork here")
     with Background(fork=fork) as worker:
         value = worker.submit(sorted, [3, 1, 2])
         failing = worker.submit(load_preset, "no-such-preset")
