@@ -128,7 +128,7 @@ def test_near_axis_frequency_equals_its_definition_over_all_pairs(seed, n, axis_
     # a Hamiltonian spectrum, with some eigenvalues moved next to the axis (a partner or
     # none) and some mirror images perturbed or dropped
     rng = np.random.default_rng(seed)
-    eigenvalues = np.linalg.eigvals(random_hamiltonian(seed, n))
+    eigenvalues = np.linalg.eigvals(random_hamiltonian(seed, n)).astype(complex)   # real when every eigenvalue is
     moved = rng.random(eigenvalues.size) < 0.3
     eigenvalues[moved] = (axis_scale * rng.standard_normal(np.count_nonzero(moved))
                           + 1j * eigenvalues[moved].imag)
