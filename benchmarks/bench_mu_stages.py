@@ -61,26 +61,22 @@ def _wrap(times, module, name, label):
 
 
 def _count_newton(counts):
-    # the Newton search calls ``values`` (since mumixed; ``evaluate`` before), whose
-    # ``derivatives`` is asked only for the accepted rows: both are counted
+    # the Newton search calls ``values``, whose ``derivatives`` is asked only for the
+    # accepted rows: both are counted
     for cls in (mu_newton._ScaledGram, mu_upper_mixed._DGNewton):
-        method = "values" if hasattr(cls, "values") else "evaluate"
-        inner = getattr(cls, method)
+        inner = cls.values
 
-        def counted(self, M, *args, _inner=inner, _name=cls.__name__, _method=method, **kwargs):
-            _add(counts, f"{_name}.{_method}", M.shape[0])
-            out = _inner(self, M, *args, **kwargs)
-            if _method == "evaluate":
-                return out
-            derivatives = out[-1]
+        def counted(self, M, *args, _inner=inner, _name=cls.__name__, **kwargs):
+            _add(counts, f"{_name}.values", M.shape[0])
+            *out, derivatives = _inner(self, M, *args, **kwargs)
 
-            def derivatives_counted(sel=None):
+            def derivatives_counted(sel=None, _derivatives=derivatives):
                 _add(counts, f"{_name} derivatives", M.shape[0] if sel is None else len(sel))
-                return derivatives(sel)
+                return _derivatives(sel)
 
-            return (*out[:-1], derivatives_counted)
+            return (*out, derivatives_counted)
 
-        setattr(cls, method, counted)
+        cls.values = counted
 
 
 def _add(counts, name, rows):

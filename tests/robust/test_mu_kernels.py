@@ -93,8 +93,9 @@ def test_newton_evaluation_with_the_start_eigendecomposition_is_the_same(seed, w
     M = _complex(rng, 8, st.n_in, st.n_out)
     x = np.concatenate([rng.uniform(-2, 2, (8, len(st) - 1)), np.zeros((8, 1))], axis=1)
     eigen = gram_eigh(scaling.scaled(M, x))
-    for own, reused in zip(gram.evaluate(M, x, t), gram.evaluate(M, x, t, eigen=eigen)):
-        np.testing.assert_array_equal(own, reused)
+    (*own, own_derivatives), (*reused, reused_derivatives) = gram.values(M, x, t), gram.values(M, x, t, eigen=eigen)
+    for own_value, reused_value in zip((*own, *own_derivatives()), (*reused, *reused_derivatives())):
+        np.testing.assert_array_equal(own_value, reused_value)
 
 
 @settings(max_examples=25, deadline=None)

@@ -15,6 +15,12 @@ from robustfdi.robust.mu_upper_mixed import _DGNewton
 STEP = 1e-6
 
 
+def _with_derivatives(values):
+    """(f, ∇f, ∇²f, true, separation) from a ``values`` answer (f, true, separation, derivatives)."""
+    f, true, separation, derivatives = values
+    return (f, *derivatives(), true, separation)
+
+
 def _central_differences(evaluate, z, count):
     """(∇f, ∇²f) of evaluate(z) -> (f, ∇f, ...) by central differences of f and ∇f."""
     grad, hess = np.zeros((z.shape[0], count)), np.zeros((z.shape[0], count, count))
@@ -41,8 +47,8 @@ def test_complex_surrogate_gradient_and_hessian_are_exact(blocks, t):
     gram = _ScaledGram(DScaling(st))
     z = 0.3 * rng.standard_normal((4, len(st)))
     z[:, -1] = 0.0
-    _, grad, hess, _, _ = gram.evaluate(M, z, t)
-    num_grad, num_hess = _central_differences(lambda x: gram.evaluate(M, x, t), z, len(st) - 1)
+    _, grad, hess, _, _ = _with_derivatives(gram.values(M, z, t))
+    num_grad, num_hess = _central_differences(lambda x: _with_derivatives(gram.values(M, x, t)), z, len(st) - 1)
     np.testing.assert_allclose(grad, num_grad, rtol=0, atol=1e-7 * np.max(np.abs(grad)))
     np.testing.assert_allclose(hess, num_hess, rtol=0, atol=1e-6 * np.max(np.abs(hess)))
     assert np.all(np.linalg.eigvalsh(hess) > -1e-8 * np.max(np.abs(hess)))   # convex in log d
@@ -58,7 +64,7 @@ def test_dg_surrogate_gradient_and_hessian_are_exact(t):
 
     def evaluate(zz):
         x = np.concatenate([zz[:, :2], np.zeros((3, 1))], axis=1)
-        return dg.evaluate(M, x, zz[:, 2:], t, scale)
+        return _with_derivatives(dg.values(M, x, zz[:, 2:], t, scale))
 
     z = np.concatenate([0.3 * rng.standard_normal((3, 2)), 0.5 * rng.standard_normal((3, 2))], axis=1)
     _, grad, hess, _, _ = evaluate(z)

@@ -66,18 +66,13 @@ class _ScaledGram:
         p = self.S.shape[0]
         self.pairs = [(i, j) for i in range(p) for j in range(i, p)]
 
-    def evaluate(self, M, x, t, eigen=None):
-        """(f_t, ∇f_t, ∇²f_t, log σ̄, log(σ₂/σ̄)) at each row of x (nw, b), with respect to x[:, :-1].
-        ``eigen``: the Gram eigendecomposition of the scaled matrix at x
-        (:func:`robustfdi.robust.mu_lower.gram_eigh`) where the caller has it already."""
-        f, true, second, derivatives = self.values(M, x, t, eigen=eigen)
-        grad, hess = derivatives()
-        return f, grad, hess, true, second
-
     def values(self, M, x, t, eigen=None):
-        """(f_t, log σ̄, log(σ₂/σ̄), derivatives) as :meth:`evaluate`, where ``derivatives(sel=None)``
-        returns (∇f_t, ∇²f_t) of the rows ``sel`` (all rows if None) from this evaluation's
-        eigendecomposition: a line search needs them only at the points it accepts."""
+        """(f_t, log σ̄, log(σ₂/σ̄), derivatives) at each row of x (nw, b), where
+        ``derivatives(sel=None)`` returns (∇f_t, ∇²f_t) with respect to x[:, :-1] of the rows
+        ``sel`` (all rows if None) from this evaluation's eigendecomposition: a line search
+        needs them only at the points it accepts.  ``eigen``: the Gram eigendecomposition of
+        the scaled matrix at x (:func:`robustfdi.robust.mu_lower.gram_eigh`) where the caller
+        has it already."""
         A = self.scaling.scaled(M, x)
         if self.transpose:
             A = np.conj(np.swapaxes(A, 1, 2))
@@ -166,8 +161,9 @@ def batched_newton(evaluate, z0, *, sharpness, max_newton: int = 8, rtol: float 
                    lower=-PARAMETER_LIMIT, upper=PARAMETER_LIMIT, check_first=None, evaluate_first=None):
     """Damped Newton minimization of ``evaluate(rows, z, t) -> (f, true, separation, derivatives)``
     (``derivatives(sel=None) -> (∇f, ∇²f)`` of the evaluated rows ``sel``, all if None: the
-    line search asks for them only at the trial points it accepts), one independent problem per row, for each sharpness ``t`` in turn (continuation), all rows
-    advanced by array operations; return (smallest true value met, its z, finished).
+    line search asks for them only at the trial points it accepts), one independent problem
+    per row, for each sharpness ``t`` in turn (continuation), all rows advanced by array
+    operations; return (smallest true value met, its z, finished).
 
     Steps are :func:`_newton_direction` with Armijo backtracking, z clipped to
     [``lower``, ``upper``].  A stage stops for a row when the Newton decrement ``gᵀH⁻¹g``

@@ -80,16 +80,11 @@ class _DGNewton:
         self.S = (rows[:, :, None] - cols[:, None, :])[:-1]
         self.dsc, self.gsc = dsc, gsc
 
-    def evaluate(self, M, x, g, t, scale):
-        """(f, ∇f, ∇²f, λ_max, (λ₂ − λ_max)/scale) w.r.t. (x[:, :-1], g), x (nw, b), g (nw, q)."""
-        f, c, separation, derivatives = self.values(M, x, g, t, scale)
-        grad, hess = derivatives()
-        return f, grad, hess, c, separation
-
     def values(self, M, x, g, t, scale):
-        """(f, λ_max, (λ₂ − λ_max)/scale, derivatives) as :meth:`evaluate`, where
-        ``derivatives(sel=None)`` returns (∇f, ∇²f) of the rows ``sel`` (all if None) from this
-        evaluation's eigendecomposition: a line search needs them only where it accepts."""
+        """(f, λ_max, (λ₂ − λ_max)/scale, derivatives) at each row of x (nw, b), g (nw, q), where
+        ``derivatives(sel=None)`` returns (∇f, ∇²f) w.r.t. (x[:, :-1], g) of the rows ``sel``
+        (all if None) from this evaluation's eigendecomposition: a line search needs them only
+        where it accepts."""
         N = self.dsc.scaled(M, x)
         G = self.gsc.matrix(g)
         NH = np.conj(np.swapaxes(N, 1, 2))
