@@ -12,7 +12,7 @@ from robustfdi.errors import InputError
 from robustfdi.fdi.detection_filter import pitch_axis_filters
 from robustfdi.sim.scenarios import paper_scenarios
 from robustfdi.study.evaluation import loop_components
-from robustfdi.study.nonlinear_deviation import diagnose
+from robustfdi.study.nonlinear_deviation import diagnose, scaled_scenario
 
 
 @pytest.fixture(scope="module")
@@ -92,6 +92,15 @@ def test_runs_handed_in_give_the_same_diagnosis(loop, diagnosed):
     shorter = paper_scenarios(t_final=6.0)["faults"]
     with pytest.raises(InputError, match="samples"):
         diagnose(components, scenario, plant.trim_point, linear=simulate_linear(components, shorter, system))
+    # the half-amplitude nonlinear run made elsewhere (the study's background worker), as a
+    # function: the same record; a run of another amplitude is refused
+    scaled = simulate_nonlinear(components, scaled_scenario(scenario, 0.5), plant.trim_point, hold_altitude=True)
+    handed, _ = diagnose(components, scenario, plant.trim_point, scale=0.5, linear=linear, nonlinear=nonlinear,
+                         system=system, nonlinear_scaled=lambda: scaled)
+    assert handed.to_dict() == diagnosed[0].to_dict()
+    with pytest.raises(InputError, match="same samples, command and faults"):
+        diagnose(components, scenario, plant.trim_point, scale=0.5, linear=linear, nonlinear=nonlinear,
+                 system=system, nonlinear_scaled=nonlinear)
 
 
 def test_bad_input(loop):

@@ -39,7 +39,7 @@ from robustfdi.sim.metrics import edge_responses, estimation_error
 from robustfdi.sim.scenarios import scenarios_from_preset
 from robustfdi.study import figures as figs
 from robustfdi.study.fdi_statistics import fdi_statistics
-from robustfdi.study.nonlinear_deviation import relative_deviation
+from robustfdi.study.nonlinear_deviation import relative_deviation, require_run_like
 
 #: Default check limits (keyword arguments of ``run_study``).
 DEFAULT_LIMITS = {
@@ -179,11 +179,7 @@ def evaluate(plant, controller, filters: dict, main: str, preset: dict, limits: 
         nonlinear = simulate_nonlinear(components, scenarios["faults"], plant.trim_point, hold_altitude=True)
     else:
         nonlinear = nonlinear() if callable(nonlinear) else nonlinear
-        faults = runs["faults"]
-        if nonlinear.scenario != "faults" or not np.array_equal(nonlinear.t, faults.t) or not all(
-                np.array_equal(nonlinear[s], faults[s]) for s in ("r", "f_elevator", "f_q")):
-            raise InputError(f"nonlinear: a run of scenario {nonlinear.scenario!r} with {len(nonlinear.t)} samples, "
-                             "expected one of the preset's fault scenario (same samples, command and faults)")
+        require_run_like("nonlinear", nonlinear, runs["faults"])
     if keep_runs is not None:
         keep_runs.update(components=components, system=system, scenario=scenarios["faults"],
                          linear=runs["faults"], nonlinear=nonlinear)

@@ -119,6 +119,16 @@ def _require_run(label, run, scenario):
                          f"{scenario.name!r} with {len(scenario.time)}")
 
 
+def require_run_like(label, run, reference):
+    """A run made elsewhere (e.g. by the background worker, :mod:`robustfdi.study.nonlinear_runs`)
+    must be one of ``reference``'s scenario: the same scenario name, samples, command and
+    faults (``r``, ``f_elevator``, ``f_q`` equal to the bit); else InputError."""
+    if run.scenario != reference.scenario or not np.array_equal(run.t, reference.t) or not all(
+            np.array_equal(run[s], reference[s]) for s in ("r", "f_elevator", "f_q")):
+        raise InputError(f"{label}: a run of scenario {run.scenario!r} with {len(run.t)} samples, expected one of "
+                         f"{reference.scenario!r} with {len(reference.t)} (same samples, command and faults)")
+
+
 def relative_deviation(nonlinear, linear, signals) -> dict:
     """max|nonlinear − linear| / max|linear| of each of ``signals`` (two ``sim.Run`` of one
     scenario): the measure of the study's ``nonlinear_vs_linear`` check."""
@@ -207,10 +217,7 @@ def diagnose(components, scenario, trim_point, *, scale: float = DIAGNOSIS_SCALE
         nonlinear_small = simulate_nonlinear(components, small, trim_point, hold_altitude=True)
     else:
         nonlinear_small = nonlinear_scaled() if callable(nonlinear_scaled) else nonlinear_scaled
-        _require_run("nonlinear_scaled", nonlinear_small, small)
-        if not all(np.array_equal(nonlinear_small[s], linear_small[s]) for s in ("r", "f_elevator", "f_q")):
-            raise InputError(f"nonlinear_scaled: its command and faults are not the scenario's at amplitude "
-                             f"x{scale:g}")
+        require_run_like("nonlinear_scaled", nonlinear_small, linear_small)
     reduced = relative_deviation(nonlinear_small, linear_small, signals)
     exponent = {s: float(math.log(full[s] / reduced[s]) / math.log(1.0 / scale))
                 if full[s] > 0 and reduced[s] > 0 else float("nan") for s in signals}
