@@ -1,13 +1,15 @@
 """A second process for work that can overlap the study's main line (figure rendering).
 
 :class:`Background` runs picklable calls ``function(*args, **kwargs)`` (module-level
-functions of importable modules) one after the other, in submission order, in one worker:
-a fresh interpreter running this module as ``__main__`` that reads pickled
-tasks from its stdin and writes pickled answers to its original stdout (its ``print``
-output goes to stderr).  A plain subprocess, not ``multiprocessing``: the ``spawn``
-method re-runs the caller's ``__main__`` script in the child (a script calling
-``run_study`` at top level, or code piped to ``python -``, would break or run twice), and
-``fork`` copies a process that holds BLAS and matplotlib state.
+functions of importable modules) one after the other, in submission order, in one worker
+that reads pickled tasks from a pipe and writes pickled answers to another (its ``print``
+output goes to stderr).  The worker is a fork of the caller where :func:`can_fork` says
+that is safe (a single thread, so no BLAS pool or lock to inherit, and no pyplot figure
+open), else a fresh interpreter running this module as ``__main__`` on its stdin and
+original stdout.  Not ``multiprocessing``: its ``spawn`` method re-runs the caller's
+``__main__`` script in the child (a script calling ``run_study`` at top level, or code
+piped to ``python -``, would break or run twice), and its ``fork`` method does not check
+that forking is safe.
 
 :meth:`Background.submit` returns at once with a :class:`Pending` (a dispatcher thread
 feeds the worker, so a large task never blocks the caller); :meth:`Pending.result` waits for
