@@ -17,7 +17,8 @@ from hypothesis import given, settings, strategies as st
 
 from robustfdi.robust.hinf import _prepare
 from robustfdi.robust.hinf_feasibility import HamiltonianPair
-from robustfdi.robust.hinf_lapack import eigh, eigvals, eigvalsh, solve
+from robustfdi.robust.hinf_lapack import (complex_solve, condition_number, eigh, eigvals, eigvalsh, singular_values,
+                                         solve, svd)
 from robustfdi.robust.hinf_riccati import RiccatiFailure, _ordered_schur, near_axis_frequency
 
 from test_hinf import random_test_plant
@@ -110,6 +111,41 @@ def test_direct_eigenvalues_are_numpys_to_the_bit(seed, n, symmetric):
     A[0, 0] = np.nan
     with pytest.raises(np.linalg.LinAlgError):
         eigvals(A)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), m=st.integers(1, 40), n=st.integers(1, 40), singular=st.booleans())
+def test_direct_svd_and_solves_are_numpys_to_the_bit(seed, m, n, singular):
+    """singular_values, svd, condition_number and complex_solve (dgesdd / zgesdd with numpy's
+    workspace, zgesv) return numpy's numbers to the bit, so every verdict and value built on
+    them (the certificate's LU values at the peak, its condition test, the rank tests) is the one
+    numpy's would give."""
+    rng = np.random.default_rng(seed)
+    M = rng.standard_normal((m, n)) * 10.0 ** rng.uniform(-4, 4, (m, 1))
+    if singular:
+        M[-1] = 0.0
+    np.testing.assert_array_equal(singular_values(M), np.linalg.svd(M, compute_uv=False))
+    for ours, numpys in zip(svd(M), np.linalg.svd(M)):
+        np.testing.assert_array_equal(ours, numpys)
+    Z = M + 1j * rng.standard_normal((m, n))
+    np.testing.assert_array_equal(singular_values(Z), np.linalg.svd(Z, compute_uv=False))
+    S = rng.standard_normal((m, m)) * 10.0 ** rng.uniform(-4, 4, (m, 1))
+    if singular:
+        S[-1] = 0.0
+    assert condition_number(S) == np.linalg.cond(S)
+    pencil = 1j * rng.uniform(0.0, 10.0) * np.eye(m) - S
+    B = rng.standard_normal((m, 3)).astype(complex)
+    try:
+        expected = np.linalg.solve(pencil, B)
+    except np.linalg.LinAlgError:
+        with pytest.raises(np.linalg.LinAlgError):
+            complex_solve(pencil, B)
+    else:
+        np.testing.assert_array_equal(complex_solve(pencil, B), expected)
+    assert singular_values(np.zeros((0, 3))).shape == (0,)
+    M[0, 0] = np.inf
+    with pytest.raises(np.linalg.LinAlgError):
+        singular_values(M)
 
 
 def near_axis_by_definition(eigenvalues, axis_tol):

@@ -20,8 +20,9 @@ import scipy.linalg as la
 from scipy.linalg.lapack import dgebal as _dgebal
 
 from robustfdi.errors import InputError
+from robustfdi.robust.hinf_lapack import complex_solve
 
-__all__ = ["freqresp", "state_space_arrays", "balanced_realization", "is_discrete",
+__all__ = ["freqresp", "state_space_arrays", "require_finite", "balanced_realization", "is_discrete",
            "strictly_proper_response", "estimated_response", "modal_form"]
 
 
@@ -29,11 +30,15 @@ def state_space_arrays(sys):
     """Return (A, B, C, D) of a StateSpace as float arrays, or raise InputError."""
     if not isinstance(sys, control.StateSpace):
         raise InputError(f"expected a control.StateSpace, got {type(sys).__name__}")
-    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
-    for name, M in zip("ABCD", (A, B, C, D)):
-        if not np.all(np.isfinite(M)):
+    return require_finite(tuple(np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D)))
+
+
+def require_finite(arrays):
+    """The state-space arrays (A, B, C, D), or InputError naming the first with a non-finite entry."""
+    for name, M in zip("ABCD", arrays):
+        if not np.isfinite(M).all():
             raise InputError(f"state-space matrix {name} has non-finite entries")
-    return A, B, C, D
+    return arrays
 
 
 def balanced_realization(A, B, C):
@@ -262,11 +267,20 @@ def _transfer_schur(A, B, C, s, refine_tol):
     return G, error
 
 
-def _transfer_lu(A, B, C, s, chunk=256):
-    """C (s_k I - A)^-1 B for all k by batched LU solves, ``chunk`` frequencies at a time."""
+def _transfer_lu(A, B, C, s, chunk=256, few=4):
+    """C (s_k I - A)^-1 B for all k by batched LU solves, ``chunk`` frequencies at a time
+    (up to ``few`` points one zgesv each: the same numbers without the batched solve's
+    overhead, which exceeds a 26 x 26 complex LU)."""
     n = A.shape[0]
     out = np.empty((s.size, n, B.shape[1]), dtype=complex)   # (s_k I - A)^-1 B
     eye = np.eye(n)
+    if s.size <= few:
+        for k, sk in enumerate(s):
+            try:
+                out[k] = complex_solve(sk * eye - A, B)
+            except np.linalg.LinAlgError:
+                out[k] = np.inf
+        return C @ out
     for start in range(0, s.size, chunk):
         sk = s[start:start + chunk]
         pencil = sk[:, None, None] * eye - A

@@ -78,6 +78,7 @@ Module layout (one concept each):
 from __future__ import annotations
 
 import control
+import numpy as np
 
 from robustfdi.errors import InfeasibleError, InputError, VerificationError
 from robustfdi.robust.hinf_assumptions import check_assumptions, partition_plant
@@ -105,7 +106,8 @@ def _finish(P, nmeas, ncon, search, gamma, solution, gamma_infeasible, rtol):
     AK, BK, CK, DK = restore_controller(search.p, *central_controller(search.p, gamma, *solution))
     K = control.ss(AK, BK, CK, DK, inputs=list(P.output_labels[-nmeas:]),
                    outputs=list(P.input_labels[-ncon:]), name="K")
-    return certify(P, K, nmeas, ncon, gamma, gamma_infeasible, rtol, search.tol.axis_tol,
+    plant = tuple(np.asarray(M, dtype=float) for M in (P.A, P.B, P.C, P.D))     # checked finite by _prepare
+    return certify(K, plant, (AK, BK, CK, DK), nmeas, ncon, gamma, gamma_infeasible, rtol, search.tol.axis_tol,
                    search.history)
 
 

@@ -4,7 +4,9 @@
 it stable and measures its H-infinity norm with
 :func:`robustfdi.robust.norms.cross_checked_hinf_norm` (``hinf_norm`` cross-checked by
 slycot's ab13dd; neither shares code with the synthesis); only a controller with
-``achieved_norm + spread <= gamma (1 + rtol)`` becomes a :class:`HinfResult`.
+``achieved_norm + spread <= gamma (1 + rtol)`` becomes a :class:`HinfResult`.  It works on
+the arrays of P and K (the same numbers as norms' StateSpace functions give, without their
+conversions and without building the closed loop as a StateSpace).
 """
 
 from __future__ import annotations
@@ -15,8 +17,9 @@ import control
 import numpy as np
 
 from robustfdi.errors import VerificationError
-from robustfdi.robust.hinf_lapack import eigvals
-from robustfdi.robust.norms import cross_checked_hinf_norm, lft_lower, lft_lower_response
+from robustfdi.robust.frequency_response import require_finite
+from robustfdi.robust.hinf_lapack import eigvals, singular_values
+from robustfdi.robust.norms import _cross_checked_norms, _lft_lower, _lft_lower_response
 
 __all__ = ["HinfResult", "certify"]
 
@@ -59,7 +62,7 @@ class HinfResult:
         }
 
 
-def certify(P, K, nmeas, ncon, gamma, gamma_infeasible, rtol, axis_tol, history) -> HinfResult:
+def certify(K, plant, controller, nmeas, ncon, gamma, gamma_infeasible, rtol, axis_tol, history) -> HinfResult:
     """Check the closed loop independently; return the result or raise VerificationError.
 
     The closed loop must be stable (poles with Re < -axis_tol max(1, |p|)) and satisfy
@@ -80,21 +83,24 @@ def certify(P, K, nmeas, ncon, gamma, gamma_infeasible, rtol, axis_tol, history)
     disagree, or the balanced closed-loop A has cond > 1e9, the grid-guarded
     Bruinsma-Steinbuch iteration :func:`robustfdi.robust.norms.hinf_norm` decides instead.
     None of it shares code with the synthesis beyond LAPACK calls.
+
+    ``plant``: the arrays (A, B, C, D) of the continuous-time P (finite); ``controller``: those
+    of ``K`` (InputError naming a non-finite one, as :func:`robustfdi.robust.norms.lft_lower`).
     """
-    closed = lft_lower(P, K, nmeas, ncon)
-    poles = eigvals(np.asarray(closed.A, dtype=float))
+    closed = _lft_lower(*plant, *require_finite(controller), nmeas, ncon)
+    poles = eigvals(closed[0])
     abscissa = float(np.max(poles.real))
     if np.any(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles))):
         raise VerificationError(f"closed loop at gamma = {gamma:.6g} is not stable "
                                 f"(spectral abscissa {abscissa:+.3g})")
-    achieved, frequency = cross_checked_hinf_norm(closed, poles=poles)
+    achieved, frequency = _cross_checked_norms(*closed, 0.0, [(slice(None), slice(None))], poles=poles)[0]
     # On very ill-conditioned closed loops (cond(A) ~ 1e14) a double-precision value of
     # sigma_max carries noise of up to ~1e-3; the spread of two evaluations at the peak
     # (from the closed loop's realization and from the responses of P and K) estimates
     # it and must fit under the bound as well.
     if np.isfinite(frequency):
-        second = lft_lower_response(P, K, nmeas, ncon, [frequency])[0]
-        at_peak = float(np.linalg.svd(second, compute_uv=False)[0]) if second.size else 0.0
+        second = _lft_lower_response(plant, controller, nmeas, ncon, [frequency])[0]
+        at_peak = float(singular_values(second)[0]) if second.size else 0.0
     else:
         at_peak = achieved
     noise = abs(at_peak - achieved)

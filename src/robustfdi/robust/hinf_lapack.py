@@ -5,17 +5,19 @@ microseconds a call) comparable to the factorization of a 13 x 13 matrix, and on
 trial of :func:`robustfdi.robust.hinf.hinfsyn` makes a dozen such calls (and the
 Levenberg-Marquardt steps of the D-scale fits in :mod:`robustfdi.robust.dscale`, a 9 x 9
 solve each, thousands per D-K run).  These call
-``scipy.linalg.lapack`` (dgesv, dsyevd, dgeev) on real float64 arrays and fail as
+``scipy.linalg.lapack`` (dgesv, zgesv, dsyevd, dgeev, dgesdd, zgesdd) and fail as
 ``numpy.linalg`` does: ``numpy.linalg.LinAlgError`` where LAPACK reports a singular
-matrix or no convergence.
+matrix or no convergence.  Each returns numpy's numbers to the bit (the same LAPACK
+routine with the same workspace: the SVDs query it as numpy does; tests/robust/test_hinf_trial.py
+checks every one against numpy on random matrices).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg.lapack import dgeev, dgesv, dsyevd
+from scipy.linalg.lapack import dgeev, dgesdd, dgesdd_lwork, dgesv, dsyevd, zgesdd, zgesdd_lwork, zgesv
 
-__all__ = ["solve", "eigvals", "eigvalsh", "eigh"]
+__all__ = ["solve", "complex_solve", "eigvals", "eigvalsh", "eigh", "singular_values", "svd", "condition_number"]
 
 
 def solve(A, B):
@@ -26,6 +28,63 @@ def solve(A, B):
     if info > 0:
         raise np.linalg.LinAlgError("Singular matrix")
     return X
+
+
+def complex_solve(A, B):
+    """A^-1 B for a complex square A (zgesv): ``np.linalg.solve``'s values for one matrix,
+    LinAlgError if A is exactly singular."""
+    if A.shape[0] == 0:
+        return np.zeros(B.shape, dtype=complex)
+    _, _, X, info = zgesv(A, B)
+    if info > 0:
+        raise np.linalg.LinAlgError("Singular matrix")
+    return X
+
+
+_WORKSPACE = {}      # (kind, m, n, compute_uv) -> lwork of the LAPACK query, as numpy sizes it
+
+
+def _workspace(kind, m, n, compute_uv):
+    key = (kind, m, n, compute_uv)
+    if key not in _WORKSPACE:
+        query = dgesdd_lwork if kind == "d" else zgesdd_lwork
+        work, info = query(m, n, compute_uv=compute_uv, full_matrices=1)
+        _WORKSPACE[key] = max(int(np.real(work)), 1)
+    return _WORKSPACE[key]
+
+
+def singular_values(M):
+    """Singular values, descending, of the real or complex matrix M (dgesdd / zgesdd without
+    vectors, with the queried workspace: ``np.linalg.svd(M, compute_uv=False)``'s values);
+    an empty array for an empty M."""
+    if M.size == 0:
+        return np.zeros(0)
+    if not np.isfinite(M).all():
+        raise np.linalg.LinAlgError("SVD did not converge")
+    kind = "z" if np.iscomplexobj(M) else "d"
+    routine = zgesdd if kind == "z" else dgesdd
+    _, s, _, info = routine(M, compute_uv=0, lwork=_workspace(kind, *M.shape, 0))
+    if info > 0:
+        raise np.linalg.LinAlgError("SVD did not converge")
+    return s
+
+
+def svd(M):
+    """(U, s, Vt), full matrices, of the real M (dgesdd with the queried workspace:
+    ``np.linalg.svd(M)``'s values); M must not be empty."""
+    if not np.isfinite(M).all():
+        raise np.linalg.LinAlgError("SVD did not converge")
+    U, s, Vt, info = dgesdd(M, compute_uv=1, full_matrices=1, lwork=_workspace("d", *M.shape, 1))
+    if info > 0:
+        raise np.linalg.LinAlgError("SVD did not converge")
+    return U, s, Vt
+
+
+def condition_number(M):
+    """2-norm condition number s_max / s_min of the nonempty square M as ``np.linalg.cond(M)``
+    forms it (inf where s_min is 0)."""
+    s = singular_values(M)
+    return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
 
 
 def eigvals(A):

@@ -21,7 +21,7 @@ import control
 import numpy as np
 
 from robustfdi.errors import ConvergenceError, InputError
-from robustfdi.robust.hinf_lapack import eigvals
+from robustfdi.robust.hinf_lapack import complex_solve, condition_number, eigvals, singular_values, solve
 from robustfdi.robust.frequency_response import (  # noqa: F401  (freqresp: re-exported)
     balanced_realization as _balanced,
     estimated_response,
@@ -38,11 +38,19 @@ __all__ = ["freqresp", "hinf_norm", "linf_norm", "cross_checked_hinf_norm", "cro
            "lft_lower_response"]
 
 
-def _max_singular_values(A, B, C, D, w) -> np.ndarray:
-    """sigma_max(D + C (jw I - A)^-1 B) at each w, by LU solves."""
+def _max_singular_values(A, B, C, D, w, few=4) -> np.ndarray:
+    """sigma_max(D + C (jw I - A)^-1 B) at each w, by LU solves (up to ``few`` points, one
+    SVD call each: numpy's batched values without its overhead)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         G = D + strictly_proper_response(A, B, C, 1j * np.asarray(w, dtype=float), "lu", 0.0)
+    if G.shape[0] <= few:
+        return _largest_singular_values(G)
     return np.linalg.svd(G, compute_uv=False)[:, 0]
+
+
+def _largest_singular_values(G) -> np.ndarray:
+    """sigma_max of each matrix of the stack G, one LAPACK call each (np.linalg.svd's values)."""
+    return np.array([singular_values(M)[0] for M in G]) if G.size else np.zeros(G.shape[0])
 
 
 def _starting_frequencies(poles: np.ndarray) -> np.ndarray:
@@ -74,12 +82,12 @@ def _hamiltonian_eigenvalues(A, B, C, D, gamma):
     n, nu, ny = A.shape[0], B.shape[1], C.shape[0]
     R = D.T @ D - gamma**2 * np.eye(nu)
     S = D @ D.T - gamma**2 * np.eye(ny)
-    Rinv_DtC_Bt = np.linalg.solve(R, np.hstack([D.T @ C, B.T]))     # [R^-1 D'C, R^-1 B']
+    Rinv_DtC_Bt = solve(R, np.hstack([D.T @ C, B.T]))     # [R^-1 D'C, R^-1 B'] (dgesv: numpy's values)
     F = A - B @ Rinv_DtC_Bt[:, :n]
     # assembled in place: np.block costs a sizeable part of the eigenvalues at n = 26
     H = np.empty((2 * n, 2 * n))
     H[:n, :n], H[:n, n:] = F, -gamma * B @ Rinv_DtC_Bt[:, n:]
-    H[n:, :n], H[n:, n:] = gamma * C.T @ np.linalg.solve(S, C), -F.T
+    H[n:, :n], H[n:, n:] = gamma * C.T @ solve(S, C), -F.T
     # LAPACK dgeev as np.linalg.eigvals calls it (the same values), without numpy's
     # wrapper, which costs a fifth of the eigenvalues at n = 26
     return eigvals(H)
@@ -399,19 +407,26 @@ def cross_checked_hinf_norms(sys, channels, *, rtol: float = 1e-8, axis_tol: flo
         poles = np.asarray(poles)
         if poles.shape != (A.shape[0],):
             raise InputError(f"poles must hold the {A.shape[0]} eigenvalues of A, got shape {poles.shape}")
+    return _cross_checked_norms(A, B, C, D, sys.dt, channels, rtol=rtol, axis_tol=axis_tol, agree_tol=agree_tol,
+                                near_axis_tol=near_axis_tol, max_cond=max_cond, poles=poles)
 
+
+def _cross_checked_norms(A, B, C, D, dt, channels, *, rtol=1e-8, axis_tol=1e-7, agree_tol=1e-6, near_axis_tol=1e-3,
+                         max_cond=1e9, poles=None):
+    """:func:`cross_checked_hinf_norms` (the same defaults) of the system (A, B, C, D) with time
+    base ``dt``, from its finite arrays; ``poles``: those of A, or None."""
     def fallback(rows, columns):
-        sub = control.ss(A, B[:, columns], C[rows], D[rows][:, columns], sys.dt)
+        sub = control.ss(A, B[:, columns], C[rows], D[rows][:, columns], dt)
         return hinf_norm(sub, rtol=rtol, axis_tol=axis_tol)
 
-    if is_discrete(sys) or A.shape[0] == 0:
+    if dt not in (None, 0) or A.shape[0] == 0:
         return [fallback(rows, columns) for rows, columns in channels]
     if poles is None:
         poles = np.linalg.eigvals(A)
     Ab, Bb, Cb = _balanced(A, B, C)
-    singular_values = np.linalg.svd(Ab, compute_uv=False)      # cond(Ab) as np.linalg.cond forms it
+    sigma = singular_values(Ab)      # cond(Ab) as np.linalg.cond forms it
     trusted = not (np.any(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles)))
-                   or singular_values[0] > max_cond * singular_values[-1])
+                   or sigma[0] > max_cond * sigma[-1])
     results = []
     for rows, columns in channels:
         Bs, Cs, Ds = B[:, columns], C[rows], D[rows][:, columns]
@@ -459,7 +474,7 @@ def _checked_peak(Ab, Bb, Cb, D, value, w0, *, rtol, axis_tol, agree_tol, near_a
     and a few LU solves.
     """
     # sigma_max(D) as np.linalg.norm(D, 2) forms it, without its dispatch
-    sigma_d = float(np.linalg.svd(D, compute_uv=False)[0]) if D.size else 0.0
+    sigma_d = float(singular_values(D)[0]) if D.size else 0.0
     if not (np.isfinite(w0) and np.isfinite(value)) or value <= sigma_d:
         return None
     starts = np.array([w0, 0.0])
@@ -485,16 +500,27 @@ def lft_lower_response(P, K, nmeas: int, ncon: int, w) -> np.ndarray:
     A second evaluation of the closed loop that never forms its realization (so it does
     not share the rounding of F_l(P, K)'s A matrix); continuous time only.
     """
-    def response(sys):
-        A, B, C, D = _matrices(sys)
+    return _lft_lower_response(_matrices(P), _matrices(K), nmeas, ncon, w)
+
+
+def _lft_lower_response(plant, controller, nmeas, ncon, w, few=4):
+    """:func:`lft_lower_response` from the arrays (A, B, C, D) of P and K (up to ``few``
+    frequencies with one zgesv each for the loop: numpy's batched values)."""
+    def response(A, B, C, D):
         A, B, C = _balanced(A, B, C)
         return D + strictly_proper_response(A, B, C, 1j * np.asarray(w, dtype=float), "lu", 0.0)
 
-    Pw, Kw = response(P), response(K)
-    nz, nw = P.noutputs - nmeas, P.ninputs - ncon
+    Pw, Kw = response(*plant), response(*controller)
+    nz, nw = plant[2].shape[0] - nmeas, plant[1].shape[1] - ncon
     P11, P12, P21, P22 = Pw[:, :nz, :nw], Pw[:, :nz, nw:], Pw[:, nz:, :nw], Pw[:, nz:, nw:]
     loop = np.eye(nmeas) - P22 @ Kw
-    return P11 + P12 @ Kw @ np.linalg.solve(loop, P21)
+    if loop.shape[0] <= few:
+        closing = np.empty(P21.shape, dtype=complex)
+        for k in range(loop.shape[0]):
+            closing[k] = complex_solve(loop[k], P21[k])
+    else:
+        closing = np.linalg.solve(loop, P21)
+    return P11 + P12 @ Kw @ closing
 
 
 def lft_lower(P, K, nmeas: int, ncon: int):
@@ -509,6 +535,16 @@ def lft_lower(P, K, nmeas: int, ncon: int):
     """
     A, B, C, D = _matrices(P)
     Ak, Bk, Ck, Dk = _matrices(K)
+    if is_discrete(P) != is_discrete(K) or (is_discrete(P) and P.dt != K.dt):
+        raise InputError(f"plant and controller time bases differ (dt={P.dt} vs dt={K.dt})")
+    Acl, Bcl, Ccl, Dcl = _lft_lower(A, B, C, D, Ak, Bk, Ck, Dk, nmeas, ncon)
+    nz, nw = C.shape[0] - nmeas, B.shape[1] - ncon
+    return control.ss(Acl, Bcl, Ccl, Dcl, P.dt,
+                      inputs=list(P.input_labels[:nw]), outputs=list(P.output_labels[:nz]))
+
+
+def _lft_lower(A, B, C, D, Ak, Bk, Ck, Dk, nmeas, ncon):
+    """(A, B, C, D) of :func:`lft_lower`'s closed loop from the arrays of P and K."""
     nz, nw = C.shape[0] - nmeas, B.shape[1] - ncon
     if not (0 <= nmeas <= C.shape[0] and 0 <= ncon <= B.shape[1]):
         raise InputError(f"nmeas={nmeas}, ncon={ncon} do not fit a plant with "
@@ -516,17 +552,15 @@ def lft_lower(P, K, nmeas: int, ncon: int):
     if Dk.shape != (ncon, nmeas):
         raise InputError(f"controller has {Dk.shape[1]} inputs and {Dk.shape[0]} outputs; "
                          f"the plant needs {nmeas} and {ncon}")
-    if is_discrete(P) != is_discrete(K) or (is_discrete(P) and P.dt != K.dt):
-        raise InputError(f"plant and controller time bases differ (dt={P.dt} vs dt={K.dt})")
     B1, B2 = B[:, :nw], B[:, nw:]
     C1, C2 = C[:nz], C[nz:]
     D11, D12, D21, D22 = D[:nz, :nw], D[:nz, nw:], D[nz:, :nw], D[nz:, nw:]
     loop = np.eye(ncon) - Dk @ D22
-    if np.linalg.cond(loop) > 1e12:
+    if loop.size and condition_number(loop) > 1e12:       # np.linalg.cond's value
         raise InputError("the loop is ill posed: I - DK D22 is singular")
     # u = M (DK C2 x + CK xK + DK D21 w), M = (I - DK D22)^-1, one solve for the three
     n, nk = A.shape[0], Ak.shape[0]
-    Mu = np.linalg.solve(loop, np.hstack([Dk @ C2, Ck, Dk @ D21]))
+    Mu = solve(loop, np.hstack([Dk @ C2, Ck, Dk @ D21]))
     Mu_x, Mu_xk, Mu_w = Mu[:, :n], Mu[:, n:n + nk], Mu[:, n + nk:]
     # y = C2 x + D21 w + D22 u
     Y_x, Y_xk, Y_w = C2 + D22 @ Mu_x, D22 @ Mu_xk, D21 + D22 @ Mu_w
@@ -536,5 +570,4 @@ def lft_lower(P, K, nmeas: int, ncon: int):
     Bcl = np.vstack([B1 + B2 @ Mu_w, Bk @ Y_w])
     Ccl = np.hstack([C1 + D12 @ Mu_x, D12 @ Mu_xk])
     Dcl = D11 + D12 @ Mu_w
-    return control.ss(Acl, Bcl, Ccl, Dcl, P.dt,
-                      inputs=list(P.input_labels[:nw]), outputs=list(P.output_labels[:nz]))
+    return Acl, Bcl, Ccl, Dcl
