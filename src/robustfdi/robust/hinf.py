@@ -97,8 +97,8 @@ def _prepare(P, nmeas, ncon, tolerances, max_iter):
     """Partition and check P, normalize it, and set up the gamma tests."""
     tol = HinfTolerances() if tolerances is None else tolerances
     A, B1, B2, C1, C2, D11, D12, D21, D22 = partition_plant(P, nmeas, ncon)
-    check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, tol.rank_tol, tol.axis_tol)
-    p = balance(normalize(A, B1, B2, C1, C2, D11, D12, D21, D22))
+    factors = check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, tol.rank_tol, tol.axis_tol)
+    p = balance(normalize(A, B1, B2, C1, C2, D11, D12, D21, D22, factors))
     return GammaSearch(p, parrott_bound(p.D11, ncon, nmeas), tol, max_iter)
 
 

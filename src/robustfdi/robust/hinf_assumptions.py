@@ -20,7 +20,7 @@ import control
 import numpy as np
 
 from robustfdi.errors import DetectabilityError, InputError, RankConditionError, StabilizabilityError
-from robustfdi.robust.hinf_lapack import eigvals
+from robustfdi.robust.hinf_lapack import eigvals, singular_values, svd
 
 __all__ = ["partition_plant", "check_assumptions"]
 
@@ -64,11 +64,11 @@ def _uncontrollable_modes(A, B, eigenvalues, rank_tol):
     for lam in eigenvalues:
         pencil = AB.astype(complex) if lam.imag else AB.copy()   # a real mode's pencil in real arithmetic
         pencil[np.arange(n), np.arange(n)] -= lam if lam.imag else lam.real
-        smallest = np.linalg.svd(pencil, compute_uv=False)[-1]
+        smallest = singular_values(pencil)[-1]
         if smallest > rank_tol * frobenius_scale:
             continue
         if scale is None:
-            scale = max(1.0, float(np.linalg.svd(AB, compute_uv=False)[0]))
+            scale = max(1.0, float(singular_values(AB)[0]))
         if smallest <= rank_tol * scale:
             uncontrollable.append(lam)
     return uncontrollable
@@ -83,7 +83,9 @@ def _on_axis(eigenvalues, axis_tol):
 
 
 def check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, rank_tol, axis_tol):
-    """Raise the named error of the first violated standing assumption (ZDG section 17.1)."""
+    """Raise the named error of the first violated standing assumption (ZDG section 17.1);
+    return the SVDs ``(U, s, Vt)`` of D12 and of D21 it computed (for
+    :func:`robustfdi.robust.hinf_normalization.normalize`)."""
     eig_A = eigvals(A)
     for lam in _uncontrollable_modes(A, B2, _unstable(eig_A, axis_tol), rank_tol):
         raise StabilizabilityError(f"(A, B2) is not stabilizable: mode {_format_mode(lam)} is uncontrollable")
@@ -91,13 +93,13 @@ def check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, rank_tol, axis_tol):
         raise DetectabilityError(f"(C2, A) is not detectable: mode {_format_mode(lam)} is unobservable")
     D = np.zeros((D11.shape[0] + D21.shape[0], D11.shape[1] + D12.shape[1]))
     D[:D11.shape[0], :D11.shape[1]], D[:D11.shape[0], D11.shape[1]:], D[D11.shape[0]:, :D11.shape[1]] = D11, D12, D21
-    d_scale = max(1.0, float(np.linalg.svd(D, compute_uv=False)[0]))
-    U12, s12, V12t = np.linalg.svd(D12)
+    d_scale = max(1.0, float(singular_values(D)[0]))
+    U12, s12, V12t = svd(D12)
     if D12.shape[0] < D12.shape[1] or (s12.size and s12[-1] <= rank_tol * d_scale):
         raise RankConditionError(
             f"D12 ({D12.shape[0]}x{D12.shape[1]}) does not have full column rank: "
             f"smallest singular value {s12[-1] if s12.size else 0.0:.3g}")
-    U21, s21, V21 = np.linalg.svd(D21)
+    U21, s21, V21 = svd(D21)
     if D21.shape[1] < D21.shape[0] or (s21.size and s21[-1] <= rank_tol * d_scale):
         raise RankConditionError(
             f"D21 ({D21.shape[0]}x{D21.shape[1]}) does not have full row rank: "
@@ -119,3 +121,4 @@ def check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, rank_tol, axis_tol):
         raise RankConditionError(
             f"[A - jwI, B1; C2, D21] loses row rank at w = {abs(lam.imag):.6g} rad/s "
             f"(invariant zero {_format_mode(lam)} on the imaginary axis)")
+    return (U12, s12, V12t), (U21, s21, V21)

@@ -49,17 +49,19 @@ class HamiltonianPair:
         self.left_x = np.vstack([p.B, -p.C1.T @ p.D1_])
         self.right_x = np.hstack([p.D1_.T @ p.C1, p.B.T])
         self.gram_x = p.D1_.T @ p.D1_
+        # R = gram_x - gamma^2 diag(I, 0): a 0/1 mask times gamma^2 subtracts gamma^2 from
+        # the first m1 diagonal entries and 0 elsewhere (the same numbers as in place)
+        self.mask_x = np.diag((np.arange(self.gram_x.shape[0]) < self.m1).astype(float))
         self.base_y = _hamiltonian(p.A.T, np.zeros((n, n)), -p.B1 @ p.B1.T)
         self.left_y = np.vstack([p.C.T, -p.B1 @ p.D_1.T])
         self.right_y = np.hstack([p.D_1 @ p.B1.T, p.C])
         self.gram_y = p.D_1 @ p.D_1.T
+        self.mask_y = np.diag((np.arange(self.gram_y.shape[0]) < self.p1).astype(float))
 
     def at(self, gamma):
         """(H_X, H_Y, R, Rt) at gamma."""
-        R, Rt = self.gram_x.copy(), self.gram_y.copy()
-        # gamma^2 off the first m1 (p1) diagonal entries, in place
-        R.flat[:self.m1 * (R.shape[0] + 1):R.shape[0] + 1] -= gamma**2
-        Rt.flat[:self.p1 * (Rt.shape[0] + 1):Rt.shape[0] + 1] -= gamma**2
+        square = gamma**2
+        R, Rt = self.gram_x - square * self.mask_x, self.gram_y - square * self.mask_y
         return (self._corrected(self.base_x, self.left_x, solve(R, self.right_x)),
                 self._corrected(self.base_y, self.left_y, solve(Rt, self.right_y)), R, Rt)
 

@@ -20,6 +20,11 @@ from scipy.linalg.lapack import dgeev, dgesdd, dgesdd_lwork, dgesv, dsyevd, zges
 __all__ = ["solve", "complex_solve", "eigvals", "eigvalsh", "eigh", "singular_values", "svd", "condition_number"]
 
 
+def _finite(M):
+    """Whether every entry of M is finite (ndarray.all's reduction without its Python wrapper)."""
+    return bool(np.logical_and.reduce(np.isfinite(M), axis=None))
+
+
 def solve(A, B):
     """A^-1 B by LU with partial pivoting (dgesv); LinAlgError if A is exactly singular."""
     if A.shape[0] == 0:
@@ -59,7 +64,7 @@ def singular_values(M):
     an empty array for an empty M."""
     if M.size == 0:
         return np.zeros(0)
-    if not np.isfinite(M).all():
+    if not _finite(M):
         raise np.linalg.LinAlgError("SVD did not converge")
     kind = "z" if np.iscomplexobj(M) else "d"
     routine = zgesdd if kind == "z" else dgesdd
@@ -71,8 +76,10 @@ def singular_values(M):
 
 def svd(M):
     """(U, s, Vt), full matrices, of the real M (dgesdd with the queried workspace:
-    ``np.linalg.svd(M)``'s values); M must not be empty."""
-    if not np.isfinite(M).all():
+    ``np.linalg.svd(M)``'s values; numpy's own call for an empty M)."""
+    if M.size == 0:
+        return np.linalg.svd(M)
+    if not _finite(M):
         raise np.linalg.LinAlgError("SVD did not converge")
     U, s, Vt, info = dgesdd(M, compute_uv=1, full_matrices=1, lwork=_workspace("d", *M.shape, 1))
     if info > 0:
@@ -92,7 +99,7 @@ def eigvals(A):
     order of ``np.linalg.eigvals``, and its LinAlgError on non-finite entries."""
     if A.shape[0] == 0:
         return np.zeros(0, dtype=complex)
-    if not np.isfinite(A).all():
+    if not _finite(A):
         raise np.linalg.LinAlgError("Array must not contain infs or NaNs")
     real, imag, _, _, info = dgeev(A, compute_vl=0, compute_vr=0)
     if info > 0:

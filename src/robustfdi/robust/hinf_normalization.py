@@ -17,6 +17,7 @@ import numpy as np
 from slycot import tb01id
 
 from robustfdi.errors import VerificationError
+from robustfdi.robust.hinf_lapack import condition_number, singular_values, solve, svd
 
 __all__ = ["NormalizedPlant", "normalize", "balance", "parrott_bound", "restore_controller"]
 
@@ -43,13 +44,16 @@ class NormalizedPlant:
     D_1: np.ndarray      # [D11; D21], D21 = [0, I]
 
 
-def normalize(A, B1, B2, C1, C2, D11, D12, D21, D22) -> NormalizedPlant:
+def normalize(A, B1, B2, C1, C2, D11, D12, D21, D22, factors=None) -> NormalizedPlant:
+    """The plant with D12 = [0; I], D21 = [0, I] (ZDG section 17.2); ``factors``: the SVDs
+    ``(U, s, Vt)`` of D12 and D21 (as check_assumptions returns them), computed if None."""
     p1, m2 = D12.shape
     p2, m1 = D21.shape
-    U12, s12, V12t = np.linalg.svd(D12)                 # D12 = U12 [S; 0] V12^T
+    if factors is None:
+        factors = svd(D12), svd(D21)
+    (U12, s12, V12t), (U21, s21, V21t) = factors     # D12 = U12 [S; 0] V12^T, D21 = U21 [S, 0] V21^T
     Tz = np.hstack([U12[:, m2:], U12[:, :m2]])    # z~ = Tz^T z puts the range of D12 last
     Tu = V12t.T / s12                             # u = Tu u~ makes D12 Tu orthonormal
-    U21, s21, V21t = np.linalg.svd(D21)                  # D21 = U21 [S, 0] V21^T
     Tw = np.hstack([V21t[p2:].T, V21t[:p2].T])    # w = Tw w~ puts the row space of D21 last
     Ty = (U21 / s21).T                            # y~ = Ty y
     B1, B2, C1, C2, D11 = B1 @ Tw, B2 @ Tu, Tz.T @ C1, Ty @ C2, Tz.T @ D11 @ Tw
@@ -71,7 +75,7 @@ def parrott_bound(D11, m2, p2) -> float:
 
 def _largest_singular_value(M) -> float:
     """||M||_2 (0 for an empty M); numpy's SVD without vectors costs half of ``norm(M, 2)``."""
-    return float(np.linalg.svd(M, compute_uv=False)[0]) if M.size else 0.0
+    return float(singular_values(M)[0]) if M.size else 0.0
 
 
 def balance(p: NormalizedPlant) -> NormalizedPlant:
@@ -95,9 +99,9 @@ def balance(p: NormalizedPlant) -> NormalizedPlant:
 def restore_controller(p: NormalizedPlant, AK, BK, CK, DK):
     """Undo the normalization: put D22 back (K = K0 (I + D22 K0)^-1), then u = Tu u~, y~ = Ty y."""
     loop = np.eye(DK.shape[0]) + DK @ p.D22
-    if np.linalg.cond(loop) > 1e12:
+    if condition_number(loop) > 1e12:       # np.linalg.cond's value
         raise VerificationError("the controller makes the loop with D22 ill posed (I + DK D22 singular)")
-    M_C, M_D = np.linalg.solve(loop, CK), np.linalg.solve(loop, DK)
+    M_C, M_D = solve(loop, CK), solve(loop, DK)      # dgesv: np.linalg.solve's values
     AK = AK - BK @ p.D22 @ M_C
     BK = BK @ (np.eye(p.D22.shape[0]) - p.D22 @ M_D)
     return AK, BK @ p.Ty, p.Tu @ M_C, p.Tu @ M_D @ p.Ty

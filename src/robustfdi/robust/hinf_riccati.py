@@ -21,6 +21,9 @@ from robustfdi.robust.hinf_lapack import eigh, eigvalsh, solve
 __all__ = ["RiccatiFailure", "near_axis_frequency", "stabilizing_solution"]
 
 _TINY, _EPS = np.finfo(float).tiny, np.finfo(float).eps      # looked up once: each lookup costs microseconds
+# the reductions behind ndarray.min/max/sum/all, called without the methods' Python wrappers
+# (the same ufunc reductions, so the same numbers; a trial makes a dozen on 13-26 entries)
+_min, _max, _sum, _all = np.minimum.reduce, np.maximum.reduce, np.add.reduce, np.logical_and.reduce
 
 
 class RiccatiFailure(Exception):
@@ -48,7 +51,7 @@ def _ordered_schur(H, name):
     T, Z, real, imag, _, _, _, info = _dtrsen(real < 0.0, T, Z, job="N")
     stable = real < 0.0
     sdim = int(np.count_nonzero(stable))
-    if info or not stable[:sdim].all():
+    if info or not _all(stable[:sdim]):
         raise RiccatiFailure(f"{name}: Hamiltonian eigenvalues too close to the imaginary axis "
                              "to separate")
     return Z, real + 1j * imag, sdim
@@ -89,9 +92,9 @@ def _near_axis_frequency(eigenvalues, magnitudes, abs_real, sdim, axis_tol):
     """
     stable, rest = eigenvalues[:sdim], eigenvalues[sdim:]
     distance = np.abs(rest[:, None] + stable.conj()[None, :])   # |u_i + conj(s_j)| = |s_j + conj(u_i)|
-    nearest = np.concatenate([distance.min(axis=0, initial=np.inf), distance.min(axis=1, initial=np.inf)])
+    nearest = np.concatenate([_min(distance, axis=0, initial=np.inf), _min(distance, axis=1, initial=np.inf)])
     on_axis = (abs_real <= axis_tol * magnitudes) | (nearest >= abs_real)
-    if not on_axis.any():
+    if not np.logical_or.reduce(on_axis):
         return None
     return float(np.abs(eigenvalues[on_axis].imag).min())
 
@@ -116,14 +119,14 @@ def _riccati_residual(X, F, G, Q, H_norm=0.0, good_enough=0.0):
     if H_norm > 0 and residual_norm <= good_enough * H_norm:
         return residual_norm / H_norm, residual
     absX, absF, absG, absQ = np.abs(X), np.abs(F), np.abs(G), np.abs(Q)
-    h_norm = _norm1(absF) + _norm1(absQ), _norm1(absG) + absF.sum(axis=1).max()
+    h_norm = _norm1(absF) + _norm1(absQ), _norm1(absG) + _max(_sum(absF, axis=1))
     size = 2.0 * _norm1(absX @ absF) + _norm1(absX @ absG @ absX) + _norm1(absQ) + max(h_norm)
     return residual_norm / max(size, _TINY), residual
 
 
 def _norm1(M):
     """||M||_1 (maximum column sum) of an entrywise nonnegative matrix."""
-    return float(M.sum(axis=0).max()) if M.size else 0.0
+    return float(_max(_sum(M, axis=0))) if M.size else 0.0
 
 
 def stabilizing_solution(H, name, *, axis_tol, basis_cond_tol, residual_tol, residual_cond_tol, newton_steps,
@@ -148,7 +151,7 @@ def stabilizing_solution(H, name, *, axis_tol, basis_cond_tol, residual_tol, res
     Z, eigenvalues, sdim = _ordered_schur(H, name)
     magnitudes, abs_real = np.abs(eigenvalues), np.abs(eigenvalues.real)
     if damping is not None:
-        damping.append(float((abs_real / np.maximum(magnitudes, _TINY)).min()))
+        damping.append(float(_min(abs_real / np.maximum(magnitudes, _TINY))))
     omega = _near_axis_frequency(eigenvalues, magnitudes, abs_real, sdim, axis_tol)
     if omega is not None:
         raise RiccatiFailure(f"{name}: Hamiltonian has an imaginary-axis eigenvalue (w = {omega:.4g} rad/s)")
@@ -161,7 +164,7 @@ def stabilizing_solution(H, name, *, axis_tol, basis_cond_tol, residual_tol, res
         raise RiccatiFailure(f"{name}: stable subspace has no graph form (X1 singular)") from None
     X = X + X.T
     X *= 0.5                           # the symmetric part, in place
-    if not np.isfinite(X).all():
+    if not _all(np.isfinite(X), axis=None):
         raise RiccatiFailure(f"{name}: stable subspace has no graph form (X1 singular)")
     spectrum = eigh if eigenvectors else eigvalsh
     eig = spectrum(X)                  # ||X||_2 = max |eig| (X symmetric)
@@ -174,7 +177,7 @@ def stabilizing_solution(H, name, *, axis_tol, basis_cond_tol, residual_tol, res
     # A weight pole at -1e-6 beside dynamics at 1e2 gives kappa ~ 1e8, and no double-
     # precision X has a relative residual below about eps kappa.
     H_norm = _norm1(np.abs(H))
-    kappa = H_norm / max(-2.0 * eigenvalues.real[:n].max(), _TINY)
+    kappa = H_norm / max(-2.0 * _max(eigenvalues.real[:n]), _TINY)
     allowed = max(residual_tol, residual_cond_tol * _EPS * kappa)
     relative, residual = _riccati_residual(X, F, G, Q, H_norm, allowed)
     for _ in range(newton_steps):
