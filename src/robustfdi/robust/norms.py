@@ -117,8 +117,10 @@ def _imaginary_axis_frequencies(A, B, C, D, gamma, axis_tol, spectrum=None):
     on_axis = np.abs(eig.real) <= axis_tol * np.maximum(1.0, np.abs(eig))
     distance = np.abs(eig[None, :] + eig.conj()[:, None])    # |lambda_j - (-conj(lambda_i))|
     np.fill_diagonal(distance, np.inf)
-    mirror_missing = distance.min(axis=1) > np.abs(eig.real)
-    return np.unique(np.abs(eig[on_axis | mirror_missing].imag))
+    candidates = on_axis | (distance.min(axis=1) > np.abs(eig.real))      # or the mirror is missing
+    if not np.logical_or.reduce(candidates):
+        return np.zeros(0)          # np.unique's value on no candidate, without its cost
+    return np.unique(np.abs(eig[candidates].imag))
 
 
 def linf_norm(sys, *, rtol: float = 1e-8, axis_tol: float = 1e-7, max_iter: int = 100,
@@ -318,6 +320,8 @@ def _bruinsma_steinbuch(A, B, C, D, peak, peak_w, rtol, axis_tol, max_iter, spec
     for _ in range(max_iter):
         gamma = (1.0 + 2.0 * rtol) * peak
         crossings = _imaginary_axis_frequencies(A, B, C, D, gamma, axis_tol, spectrum)
+        if crossings.size == 0:         # gamma bounds the norm (the edges below would be [0] alone)
+            return peak, peak_w
         # G(-jw) = conj(G(jw)): the interval (-w1, w1) is represented by (0, w1).
         edges = np.unique(np.concatenate(([0.0], crossings)))
         if edges.size < 2:
