@@ -177,7 +177,8 @@ def profile_phases(name, P, nmeas, ncon, repeats):
     from robustfdi.robust.hinf_normalization import balance, normalize, restore_controller
     from robustfdi.robust.hinf_riccati import stabilizing_solution
     from robustfdi.robust.frequency_response import balanced_realization
-    from robustfdi.robust.norms import _checked_peak, cross_checked_hinf_norm, lft_lower_response
+    from robustfdi.robust.hinf_lapack import eigvals
+    from robustfdi.robust.norms import _checked_peak, _cross_checked_norms, _lft_lower, _lft_lower_response
 
     result = hinfsyn(P, nmeas, ncon, rtol=RTOL)
     search = _prepare(P, nmeas, ncon, None, 200)
@@ -190,7 +191,7 @@ def profile_phases(name, P, nmeas, ncon, repeats):
     tol = search.tol
     parts = partition_plant(P, nmeas, ncon)
     A, B1, B2, C1, C2, D11, D12, D21, D22 = parts
-    normalized = normalize(*parts)
+    factors = check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, tol.rank_tol, tol.axis_tol)
     Hx, Hy, _, _ = search.hamiltonians.at(high)
     riccati = riccati_options(tol)
 
@@ -202,9 +203,12 @@ def profile_phases(name, P, nmeas, ncon, repeats):
         AK, BK, CK, DK = restore_controller(search.p, *central_controller(search.p, high, *solution))
         return control.ss(AK, BK, CK, DK)
 
+    # certify works on the arrays of P and K, and hands the stability check's poles on
+    plant = tuple(np.asarray(M, dtype=float) for M in (P.A, P.B, P.C, P.D))
+    gains = tuple(np.asarray(M, dtype=float) for M in (result.K.A, result.K.B, result.K.C, result.K.D))
+    arrays = _lft_lower(*plant, *gains, nmeas, ncon)
     closed = lft_lower(P, result.K, nmeas, ncon)
-    poles = np.linalg.eigvals(closed.A)          # certify hands the stability check's poles on
-    arrays = [np.asarray(M, dtype=float) for M in (closed.A, closed.B, closed.C, closed.D)]
+    poles = eigvals(arrays[0])
 
     def ab13dd():           # the call of norms.cross_checked_hinf_norm
         import slycot
@@ -221,7 +225,7 @@ def profile_phases(name, P, nmeas, ncon, repeats):
     phases = [
         ("preparation: partition and standing assumptions",
          lambda: check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, tol.rank_tol, tol.axis_tol)),
-        ("preparation: normalization and balancing (TB01ID)", lambda: balance(normalize(*parts))),
+        ("preparation: normalization and balancing (TB01ID)", lambda: balance(normalize(*parts, factors))),
         ("preparation: the gamma-independent parts of the Hamiltonians", lambda: HamiltonianPair(search.p)),
         (f"gamma search: {trials} trials ({trials_bracket} bracketing, {feasible} feasible), "
          f"with the preparation", search_alone),
@@ -230,17 +234,17 @@ def profile_phases(name, P, nmeas, ncon, repeats):
         ("    the two Hamiltonians", lambda: search.hamiltonians.at(high)),
         ("    one Riccati solution (ordered Schur, checks)", lambda: stabilizing_solution(Hx, "X", **riccati)),
         ("central controller and D22 restoration", controller),
-        ("certificate: closed loop F_l(P, K)", lambda: lft_lower(P, result.K, nmeas, ncon)),
-        ("certificate: closed-loop stability (eigenvalues)", lambda: np.linalg.eigvals(closed.A)),
+        ("certificate: closed loop F_l(P, K) (arrays)", lambda: _lft_lower(*plant, *gains, nmeas, ncon)),
+        ("certificate: closed-loop stability (eigenvalues)", lambda: eigvals(arrays[0])),
         (f"certificate: cross-checked H-inf norm ({closed.nstates} states)",
-         lambda: cross_checked_hinf_norm(closed, poles=poles)),
+         lambda: _cross_checked_norms(*arrays, 0.0, [(slice(None), slice(None))], poles=poles)),
         ("    of which slycot ab13dd", ab13dd),
         ("    of which the check of its peak (LU there, one Hamiltonian)", check_peak),
         ("certificate: spread at the peak (LFT of P and K responses)",
-         lambda: lft_lower_response(P, result.K, nmeas, ncon, [result.peak_frequency])),
+         lambda: _lft_lower_response(plant, gains, nmeas, ncon, [result.peak_frequency])),
         ("  (grid-guarded hinf_norm, the fallback; not in the total)", lambda: hinf_norm(closed)),
     ]
-    del normalized, Hy
+    del Hy
     total, _ = best_time(lambda: hinfsyn(P, nmeas, ncon, rtol=RTOL), repeats, time.process_time)
     timed = [(label, best_time(function, repeats, time.process_time)[0]) for label, function in phases]
     # the whole call = the search (which includes the preparation), the controller and the
