@@ -52,7 +52,8 @@ Module layout (one concept each):
    symmetric eigenvalue problem) and gamma exceeds the Parrott bound
    max(||[D1111, D1112]||, ||[D1111; D1121]||).
 4. Bracketing and narrowing until the feasible/infeasible bracket
-   [gamma_infeasible, gamma_feasible] is within rtol/4 (:func:`robustfdi.robust.hinf_gamma_search.narrow_bracket`): X and Y
+   [gamma_infeasible, gamma_feasible] is within rtol/2 (:func:`robustfdi.robust.hinf_gamma_search.narrow_bracket`,
+   trials offset by rtol/12 from the root estimate): X and Y
    decrease with gamma, so sqrt(rho(X Y)) at a tested gamma bounds the optimum from
    the other side, and the root of psi(u) = 1/rho(X Y) - u, u = gamma^-2 (nearly
    affine in u), is estimated by inverse quadratic / secant interpolation; trials
@@ -153,7 +154,10 @@ def hinfsyn(P, nmeas, ncon, *, gamma_range=None, rtol=1e-3, tolerances=None,
     if not 0 < rtol < 1:
         raise InputError(f"rtol must lie in (0, 1), got {rtol}")
     search = _prepare(P, nmeas, ncon, tolerances, max_iter)
-    low, high = narrow_bracket(search, *search.bracket(gamma_range), 0.25 * rtol)
+    # trials placed as for a bracket of rtol/4, but the search stops at rtol/2: the trial
+    # that would narrow a bracket already within rtol/2 to rtol/4 (the paper plant's sixth,
+    # 0.55 ms of about 6) only tightens gamma_infeasible when it is infeasible
+    low, high = narrow_bracket(search, *search.bracket(gamma_range), 0.5 * rtol, spacing=0.25 * rtol)
     failures = []
     # the last feasible trial is reused when it keeps rtol/16 from the infeasible end;
     # on plants with ||X|| ~ 1e9 whether a central controller passes the check varies

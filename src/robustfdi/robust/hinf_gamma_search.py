@@ -122,7 +122,7 @@ class GammaSearch:
         return max(candidate, self.parrott), high
 
 
-def narrow_bracket(search: GammaSearch, low, high, width):
+def narrow_bracket(search: GammaSearch, low, high, width, spacing=None):
     """Shrink the bracket (infeasible low, feasible high) until high <= low (1 + width).
 
     X(gamma) and Y(gamma) are nonincreasing in gamma where they exist (x0' X x0 is the
@@ -137,13 +137,14 @@ def narrow_bracket(search: GammaSearch, low, high, width):
     root estimate of :func:`_root_estimate` from the latest trials (or, where X or
     Y did not exist at the infeasible end, the later of it and
     :func:`_existence_estimate`), confined to the monotonicity bounds and offset by
-    width/3 below it after a feasible trial and above it after an infeasible one
-    (an estimate beyond the end just tested is contradicted by it: bisection), so
-    that an accurate estimate closes the bracket with one trial on each side of the
-    optimum; a third consecutive trial
+    spacing/3 below it after a feasible trial and above it after an infeasible one
+    (``spacing``: ``width`` unless given; an estimate beyond the end just tested is
+    contradicted by it: bisection), so that an accurate estimate closes the bracket
+    with one trial on each side of the optimum; a third consecutive trial
     on the same side is a geometric bisection (the safeguard).  Both ends of the
     returned bracket are tested gammas.
     """
+    spacing = width if spacing is None else spacing
     def psi(gamma):
         rho = search.rhos.get(gamma)
         return None if rho is None or rho <= 0.0 else 1.0 / rho - gamma**-2
@@ -168,8 +169,8 @@ def narrow_bracket(search: GammaSearch, low, high, width):
                 trial = float(np.sqrt(low * high)) if low > 0 else 0.5 * high
             else:
                 estimate = min(max(float(estimate), lower), upper)   # np.clip's value on scalars, cheaper
-                trial = estimate * (1.0 - width / 3.0 if last_feasible else 1.0 + width / 3.0)
-                guard = 0.125 * width * low
+                trial = estimate * (1.0 - spacing / 3.0 if last_feasible else 1.0 + spacing / 3.0)
+                guard = 0.125 * spacing * low
                 trial = min(max(trial, low + guard), high - guard)
         feasible = search.attempt(trial) is not None
         same_side = same_side + 1 if feasible == last_feasible else 1
