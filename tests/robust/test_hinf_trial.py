@@ -13,7 +13,7 @@
 import numpy as np
 import pytest
 import scipy.linalg
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 
 from robustfdi.robust.hinf import _prepare
 from robustfdi.robust.hinf_feasibility import HamiltonianPair
@@ -173,3 +173,35 @@ def test_near_axis_frequency_equals_its_definition_over_all_pairs(seed, n, axis_
     eigenvalues = eigenvalues[rng.random(eigenvalues.size) < 0.9]
     for axis_tol in (1e-9, 1e-3):
         assert near_axis_frequency(eigenvalues, axis_tol) == near_axis_by_definition(eigenvalues, axis_tol)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(1, 6), nz=st.integers(0, 2), nw=st.integers(0, 2),
+       nmeas=st.integers(1, 2), ncon=st.integers(1, 2))
+def test_search_closing_at_half_rtol_is_a_prefix_of_the_quarter_rtol_search(seed, n, nz, nw, nmeas, ncon):
+    """hinfsyn's search stops at rtol/2 with the trials of a search to rtol/4: its gammas are
+    the first ones of that search (the same numbers), it ends as soon as the bracket is within
+    rtol/2, and both ends are tested gammas with the right verdicts."""
+    from robustfdi.errors import InfeasibleError
+    from robustfdi.robust.hinf_gamma_search import narrow_bracket
+
+    # no exogenous channels: the Riccati equations degenerate (R singular; excluded as in test_hinf)
+    assume(nz + nw > 0)
+    rtol = 1e-3
+    P = random_test_plant(seed, n, nz, nw, nmeas, ncon, 0.3)
+    runs = []
+    for width, spacing in ((0.25 * rtol, None), (0.5 * rtol, 0.25 * rtol)):
+        search = _prepare(P, nmeas, ncon, None, 200)
+        try:
+            bracket = narrow_bracket(search, *search.bracket(None), width, spacing)
+        except InfeasibleError:
+            return
+        runs.append((bracket, search))
+    ((quarter_low, quarter_high), quarter), ((low, high), half) = runs
+    gammas = [t.gamma for t in half.history]
+    assert gammas == [t.gamma for t in quarter.history][:len(gammas)]
+    assert high <= low * (1.0 + 0.5 * rtol)
+    verdicts = {t.gamma: t.feasible for t in half.history}
+    assert verdicts[high] and (low not in verdicts or not verdicts[low])
+    # the search to rtol/4 only went on narrowing the same bracket
+    assert low <= quarter_low <= quarter_high <= high

@@ -58,8 +58,8 @@ Module layout (one concept each):
    the other side, and the root of psi(u) = 1/rho(X Y) - u, u = gamma^-2 (nearly
    affine in u), is estimated by inverse quadratic / secant interpolation; trials
    are placed just below and just above the estimate so that the bracket closes in
-   few steps (5 and 6 Riccati pairs on the distillation and paper plants, 10 and 13
-   before).
+   few steps (5 gamma trials each on the distillation and paper plants; 10 and 13
+   with plain bisection, 6 on the paper plant when the search closed at rtol/4).
 5. The central controller (Q = 0) is built slightly above the optimum, where
    ``I - X Y / gamma^2`` is better conditioned: at gamma_feasible itself (its Riccati
    solutions are kept) when it lies at least rtol/16 above gamma_infeasible, else

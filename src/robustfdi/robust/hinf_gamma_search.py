@@ -7,7 +7,7 @@ pair and :func:`narrow_bracket` shrinks it: X and Y decrease with gamma, so
 sqrt(rho(X Y)) at a tested gamma bounds the optimum from the other side, and the
 root of psi(u) = 1/rho(X Y) - u, u = gamma^-2 (nearly affine in u), is estimated by
 inverse quadratic / secant interpolation, with trials placed just below and just
-above the estimate (5 and 6 Riccati pairs on the distillation and paper plants).
+above the estimate (5 gamma trials each on the distillation and paper plants).
 """
 
 from __future__ import annotations
