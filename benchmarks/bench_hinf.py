@@ -184,7 +184,7 @@ def profile_phases(name, P, nmeas, ncon, repeats):
     search = _prepare(P, nmeas, ncon, None, 200)
     bracket = search.bracket(None)
     trials_bracket = len(search.history)
-    low, high = narrow_bracket(search, *bracket, 0.25 * RTOL)
+    low, high = narrow_bracket(search, *bracket, 0.5 * RTOL, spacing=0.25 * RTOL)     # as hinfsyn calls it
     trials = len(search.history)
     feasible = sum(t.feasible for t in search.history)
     solution = search.attempt(high)
@@ -197,7 +197,7 @@ def profile_phases(name, P, nmeas, ncon, repeats):
 
     def search_alone():
         fresh = _prepare(P, nmeas, ncon, None, 200)
-        return narrow_bracket(fresh, *fresh.bracket(None), 0.25 * RTOL)
+        return narrow_bracket(fresh, *fresh.bracket(None), 0.5 * RTOL, spacing=0.25 * RTOL)
 
     def controller():
         AK, BK, CK, DK = restore_controller(search.p, *central_controller(search.p, high, *solution))
