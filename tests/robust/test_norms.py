@@ -12,7 +12,7 @@ from hypothesis import given, settings, strategies as st
 from robustfdi.errors import InputError
 from robustfdi.robust.norms import (cross_checked_hinf_norm, cross_checked_hinf_norms, freqresp, hinf_norm, lft_lower, lft_lower_response,
                                     linf_norm)
-from robustfdi.robust.frequency_response import balanced_realization
+from robustfdi.robust.frequency_response import PreparedResponse, balanced_realization
 from robustfdi.robust.norms import _checked_peak
 
 
@@ -49,6 +49,25 @@ def test_freqresp_matches_python_control(seed, n, ny, nu, method):
     assert G.shape == (57, ny, nu)
     assert np.max(np.abs(G - ref)) <= agreement_tolerance(sys) * max(1.0, np.max(np.abs(ref)))
 
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 15), split=st.sampled_from([0.0, 1e-10, 1e-4]),
+       method=st.sampled_from(["auto", "schur"]))
+def test_prepared_response_equals_freqresp_to_the_bit_batch_after_batch(seed, n, split, method):
+    # the decompositions kept from the first batches serve the later ones; with a (nearly)
+    # defective pair appended the modal form is refused or partly rejected, so the kept
+    # Schur form serves those frequencies
+    np.random.seed(seed)
+    sys = random_stable_system(seed, n, 2, 2)
+    if split or seed % 2:
+        A = np.block([[sys.A, np.zeros((n, 2))], [np.zeros((2, n)), np.array([[-1.0, 1.0], [0.0, -1.0 - split]])]])
+        sys = control.ss(A, np.vstack([sys.B, np.ones((2, 2))]), np.hstack([sys.C, np.ones((2, 2))]), sys.D)
+    prepared = PreparedResponse(sys, method=method)
+    rng = np.random.default_rng(seed)
+    for size in (200, 9, 1, 36, 9):
+        w = 10.0 ** rng.uniform(-3, 3, size)
+        assert np.array_equal(prepared(w), freqresp(sys, w, method=method))
 
 def test_freqresp_rejects_unknown_method():
     with pytest.raises(InputError, match="method"):

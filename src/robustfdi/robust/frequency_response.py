@@ -21,8 +21,11 @@ from scipy.linalg.lapack import dgebal as _dgebal
 
 from robustfdi.errors import InputError
 
-__all__ = ["freqresp", "state_space_arrays", "balanced_realization", "is_discrete",
+__all__ = ["freqresp", "PreparedResponse", "state_space_arrays", "balanced_realization", "is_discrete",
            "strictly_proper_response", "estimated_response", "modal_form"]
+
+#: cond(V) above which the modal form is not tried (:func:`modal_form`).
+_MAX_MODAL_COND = 1e8
 
 
 def state_space_arrays(sys):
@@ -93,40 +96,67 @@ def freqresp(sys, w, *, method: str = "auto", refine_tol: float = 1e-8) -> np.nd
     A frequency at which ``sI - A`` is exactly singular (a pole on the evaluation
     contour) gives ``inf``/``nan`` entries rather than an error.
     """
-    if method not in ("auto", "schur", "lu"):
-        raise InputError(f"method must be 'auto', 'schur' or 'lu', got {method!r}")
-    A, B, C, D = state_space_arrays(sys)
-    A, B, C = balanced_realization(A, B, C)
-    w = np.atleast_1d(np.asarray(w, dtype=float))
-    if w.ndim != 1:
-        raise InputError(f"frequencies must be a 1-D array, got shape {w.shape}")
-    if not np.all(np.isfinite(w)):
-        raise InputError("frequencies must be finite")
-    s = np.exp(1j * w * sys.dt) if is_discrete(sys) else 1j * w
-    return D + strictly_proper_response(A, B, C, s, method, refine_tol)
+    return PreparedResponse(sys, method=method, refine_tol=refine_tol)(w)
 
 
-def strictly_proper_response(A, B, C, s, method, refine_tol):
-    """C (s_k I - A)^-1 B at the points s by ``method`` (see :func:`freqresp`), shape (K, ny, nu)."""
+class PreparedResponse:
+    """:func:`freqresp` of one system on grids given later, its O(n^3) set-up done once.
+
+    ``PreparedResponse(sys)(w)`` is ``freqresp(sys, w)`` to the bit: the same balanced
+    realization, and the same modal form and complex Schur form of its A (each computed
+    on first use and kept), so a caller evaluating one system at many small batches of
+    frequencies (the peak refinement of :func:`robustfdi.robust.mu_analysis.mu_analysis`:
+    about 40 batches of 1 to 500 points per closed loop) pays the eigen- and Schur
+    decompositions once instead of per batch.  ``method`` and ``refine_tol`` as for
+    :func:`freqresp`.
+    """
+
+    def __init__(self, sys, *, method: str = "auto", refine_tol: float = 1e-8):
+        if method not in ("auto", "schur", "lu"):
+            raise InputError(f"method must be 'auto', 'schur' or 'lu', got {method!r}")
+        A, B, C, self.D = state_space_arrays(sys)
+        self.A, self.B, self.C = balanced_realization(A, B, C)
+        self.dt, self.method, self.refine_tol = sys.dt, method, refine_tol
+        self._forms = {}
+
+    def __call__(self, w) -> np.ndarray:
+        """The response at the angular frequencies ``w`` (rad/s), shape ``(len(w), ny, nu)``."""
+        w = np.atleast_1d(np.asarray(w, dtype=float))
+        if w.ndim != 1:
+            raise InputError(f"frequencies must be a 1-D array, got shape {w.shape}")
+        if not np.all(np.isfinite(w)):
+            raise InputError("frequencies must be finite")
+        s = np.exp(1j * w * self.dt) if is_discrete(self) else 1j * w
+        return self.D + strictly_proper_response(self.A, self.B, self.C, s, self.method, self.refine_tol,
+                                                 self._forms)
+
+
+def strictly_proper_response(A, B, C, s, method, refine_tol, forms=None):
+    """C (s_k I - A)^-1 B at the points s by ``method`` (see :func:`freqresp`), shape (K, ny, nu).
+    ``forms``: a dict that keeps A's modal and Schur forms between calls on the same A
+    (filled here as they are computed, see :class:`PreparedResponse`)."""
     if A.shape[0] == 0 or B.shape[1] == 0 or C.shape[0] == 0:
         return np.zeros((s.size, C.shape[0], B.shape[1]), dtype=complex)
+    forms = {} if forms is None else forms
     with np.errstate(divide="ignore", invalid="ignore"):
         if method == "lu":
             return _transfer_lu(A, B, C, s)
         if method == "schur":
-            return _transfer_schur(A, B, C, s, refine_tol)[0]
-        return estimated_response(A, B, C, s, refine_tol)[0]
+            return _transfer_schur(A, B, C, s, refine_tol, forms)[0]
+        if "modal" not in forms:
+            forms["modal"] = modal_form(A, _MAX_MODAL_COND)
+        return estimated_response(A, B, C, s, refine_tol, _MAX_MODAL_COND, forms["modal"], forms)[0]
 
 
-def estimated_response(A, B, C, s, refine_tol, max_cond=1e8, form=None):
+def estimated_response(A, B, C, s, refine_tol, max_cond=_MAX_MODAL_COND, form=None, forms=None):
     """(G, error) of the ``"auto"`` method: modal where its entrywise error bound is at most
     ``refine_tol`` max |G(s_k)|, Schur-with-refinement (or LU) elsewhere; ``error`` is the
     bound or the refinement's correction (absolute, per point).  ``form``: see
-    :func:`_modal_response`."""
+    :func:`_modal_response`; ``forms``: as for :func:`strictly_proper_response`."""
     G, error = _modal_response(A, B, C, s, refine_tol, max_cond, form)
     redo = ~(error <= refine_tol * np.abs(G).max(axis=(1, 2)))
     if np.any(redo):
-        G[redo], error[redo] = _transfer_schur(A, B, C, s[redo], refine_tol)
+        G[redo], error[redo] = _transfer_schur(A, B, C, s[redo], refine_tol, forms)
     return G, error
 
 
@@ -213,7 +243,7 @@ def _modal_response(A, B, C, s, refine_tol, max_cond, form=None):
     return np.ascontiguousarray(G), error
 
 
-def _transfer_schur(A, B, C, s, refine_tol):
+def _transfer_schur(A, B, C, s, refine_tol, forms=None):
     """(G, error): C (s_k I - A)^-1 B for all k, shape (len(s), ny, nu), by one complex Schur form,
     with one step of iterative refinement per frequency.
 
@@ -225,10 +255,13 @@ def _transfer_schur(A, B, C, s, refine_tol):
     d = (s_k I - A)^-1 r solved with the same Schur form: x + d is returned where
     ||C d|| <= refine_tol ||C x|| (the refinement contracts, and the correction
     estimates the error), and every other frequency is recomputed by
-    :func:`_transfer_lu`.
+    :func:`_transfer_lu`.  ``forms``: a dict keeping A's Schur form between calls.
     """
     n, nu = B.shape
-    T, U = la.schur(A.astype(complex), output="complex")
+    forms = {} if forms is None else forms
+    if "schur" not in forms:
+        forms["schur"] = la.schur(A.astype(complex), output="complex")
+    T, U = forms["schur"]
     Uh = U.conj().T
     shift = np.repeat(s, nu)
 

@@ -28,7 +28,7 @@ import numpy as np
 from robustfdi.errors import InputError
 from robustfdi.robust.mu_bounds import MuBounds, mussv
 from robustfdi.robust.mu_structure import BlockStructure
-from robustfdi.robust.norms import freqresp
+from robustfdi.robust.frequency_response import PreparedResponse
 
 __all__ = ["MuPeak", "MuAnalysis", "mu_analysis"]
 
@@ -122,13 +122,14 @@ def _default_grid(poles, points):
 
 
 class _Curve:
-    """One μ problem (sub-matrix selector + structure) evaluated on a growing grid."""
+    """One μ problem (sub-matrix selector + structure) evaluated on a growing grid.
+    ``response``: the closed loop's :class:`PreparedResponse`, shared by the curves."""
 
-    def __init__(self, sys, rows, cols, blocks):
-        self.sys, self.rows, self.cols, self.blocks = sys, rows, cols, blocks
+    def __init__(self, response, rows, cols, blocks):
+        self.response, self.rows, self.cols, self.blocks = response, rows, cols, blocks
 
     def evaluate(self, w, options):
-        G = freqresp(self.sys, w)[:, self.rows][:, :, self.cols]
+        G = self.response(w)[:, self.rows][:, :, self.cols]
         return mussv(G, self.blocks, **options)
 
 
@@ -255,10 +256,11 @@ def mu_analysis(closed_loop, blocks, w=None, *, performance_blocks: int = 1, gri
     last_uncertainty = st.blocks[-performance_blocks - 1]
     n_unc_in, n_unc_out = last_uncertainty.rows.stop, last_uncertainty.cols.stop
     rows = st.rows.tolist()
+    response = PreparedResponse(closed_loop)  # one eigen- and Schur decomposition for every batch
     curves = {
-        "rs": _Curve(closed_loop, np.arange(n_unc_in), np.arange(n_unc_out), rows[:-performance_blocks]),
-        "np": _Curve(closed_loop, np.arange(n_unc_in, ny), np.arange(n_unc_out, nu), rows[-performance_blocks:]),
-        "rp": _Curve(closed_loop, np.arange(ny), np.arange(nu), rows),
+        "rs": _Curve(response, np.arange(n_unc_in), np.arange(n_unc_out), rows[:-performance_blocks]),
+        "np": _Curve(response, np.arange(n_unc_in, ny), np.arange(n_unc_out, nu), rows[-performance_blocks:]),
+        "rp": _Curve(response, np.arange(ny), np.arange(nu), rows),
     }
     grid_options = {"lower_iterations": grid_lower_iterations, **mussv_options}
     peak_options = {"lower_iterations": peak_lower_iterations, "lower_starts": peak_lower_starts, **mussv_options}
