@@ -28,7 +28,8 @@ from robustfdi.sim.closed_loop import LoopComponents, simulate_nonlinear
 _SYSTEMS = ("airframe", "actuator", "controller", "residual_generator", "pilot")
 
 
-def _portable_system(sys: ct.StateSpace | None) -> dict | None:
+def portable_system(sys: ct.StateSpace | None) -> dict | None:
+    """``sys`` as picklable data (A, B, C, D, signal names, dt), or None for None."""
     if sys is None:
         return None
     return {"matrices": tuple(np.array(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D)),
@@ -36,7 +37,8 @@ def _portable_system(sys: ct.StateSpace | None) -> dict | None:
             "states": list(sys.state_labels), "dt": sys.dt}
 
 
-def _restored_system(data: dict | None) -> ct.StateSpace | None:
+def restored_system(data: dict | None) -> ct.StateSpace | None:
+    """The ``control.StateSpace`` that :func:`portable_system` described (same matrices and names)."""
     if data is None:
         return None
     return ct.ss(*data["matrices"], data["dt"], inputs=data["inputs"], outputs=data["outputs"],
@@ -45,17 +47,17 @@ def _restored_system(data: dict | None) -> ct.StateSpace | None:
 
 def portable_loop(components: LoopComponents) -> dict:
     """``components`` as picklable data: each system's A, B, C, D, signal names and dt."""
-    data = {name: _portable_system(getattr(components, name)) for name in _SYSTEMS}
-    data["sensors"] = tuple(_portable_system(sensor) for sensor in components.sensors)
+    data = {name: portable_system(getattr(components, name)) for name in _SYSTEMS}
+    data["sensors"] = tuple(portable_system(sensor) for sensor in components.sensors)
     data["residual_names"] = tuple(components.residual_names)
     return data
 
 
 def restore_loop(data: dict) -> LoopComponents:
     """The :class:`LoopComponents` that :func:`portable_loop` described (same matrices and names)."""
-    return LoopComponents(sensors=tuple(_restored_system(sensor) for sensor in data["sensors"]),
+    return LoopComponents(sensors=tuple(restored_system(sensor) for sensor in data["sensors"]),
                           residual_names=data["residual_names"],
-                          **{name: _restored_system(data[name]) for name in _SYSTEMS})
+                          **{name: restored_system(data[name]) for name in _SYSTEMS})
 
 
 def fly_nonlinear(loop: dict, scenario, trim_point):

@@ -81,11 +81,14 @@ class _Study:
         self._started = time.perf_counter()
         self.progress(f"[{self.steps.index(step) + 1}/{len(self.steps)}] {what} ...")
 
-    def done(self, step: str, summary: str):
-        seconds = time.perf_counter() - self._started
+    def done(self, step: str, summary: str, *, seconds: float | None = None, label: str = ""):
+        """Record ``step`` as completed; ``seconds`` (default: since :meth:`begin`) and
+        ``label`` (naming the step in the progress line) for a step finished after a later
+        one began (``mu_hinf``, computed in the background beside D-K)."""
+        seconds = time.perf_counter() - self._started if seconds is None else seconds
         self.results["timings_s"][step] = round(seconds, 3)
         self.results["completed_steps"].append(step)
-        self.progress(f"      done in {seconds:.1f} s: {summary}")
+        self.progress(f"      {label + ' ' if label else ''}done in {seconds:.1f} s: {summary}")
         self.save()
 
     def save(self):
@@ -187,11 +190,13 @@ def run_study(preset: str | Path | Mapping = "paper", out_dir: str | Path = "rob
             study.results["status"] = "complete"
         except KeyboardInterrupt:
             study.results["status"] = "interrupted"
+            _finish_mu_hinf(study, quietly=True)
             study.finish(renderer)
             raise
         except Exception as exc:
             study.results["status"] = "failed"
             study.results["error"] = f"{type(exc).__name__}: {exc}"
+            _finish_mu_hinf(study, quietly=True)
             study.finish(renderer)
             raise
     study.finish()
@@ -308,16 +313,41 @@ def mu_summary(analysis) -> dict:
 
 
 def _step_mu_hinf(study: _Study):
-    from robustfdi.robust.mu import mu_analysis
+    """With a background worker and D-K next, the worker computes the analysis while D-K
+    runs here (:mod:`robustfdi.study.mu_ahead`); :func:`_finish_mu_hinf` completes the step."""
     from robustfdi.robust.norms import lft_lower
+    from robustfdi.study.mu_ahead import MuAnalysisAhead
 
     study.begin("mu_hinf", "mu analysis of the H-infinity loop (RS, NP, RP; Fig. 4a)")
     plant = study.objects["plant"]
-    analysis = mu_analysis(lft_lower(plant.P, study.objects["hinf"].K, plant.nmeas, plant.ncon),
-                           [list(b) for b in plant.blocks])
+    beside_dk = study.steps[study.steps.index("mu_hinf") + 1:][:1] == ("dk",)
+    ahead = MuAnalysisAhead(lft_lower(plant.P, study.objects["hinf"].K, plant.nmeas, plant.ncon), plant.blocks,
+                            study.objects.get("background") if beside_dk else None)
+    study.objects["mu_hinf_ahead"] = ahead, ahead.in_background
+    if ahead.in_background:
+        study.progress("      in the background, beside the D-K iteration")
+    else:
+        _finish_mu_hinf(study)
+
+
+def _finish_mu_hinf(study: _Study, *, quietly: bool = False):
+    """Collect the H-infinity loop's mu analysis (waiting for the worker if it has it) and
+    complete the ``mu_hinf`` step; nothing if it is complete or was never begun.
+    ``quietly``: on the way out of an interrupted or failed study, an error here is dropped
+    (the step is then left incomplete) so that the original one goes on."""
+    ahead, deferred = study.objects.pop("mu_hinf_ahead", (None, False))
+    if ahead is None:
+        return
+    try:
+        analysis, seconds = ahead.result()
+    except Exception:
+        if quietly:
+            return
+        raise
     study.objects["mu_hinf"] = analysis
     s = study.results["mu_hinf"] = mu_summary(analysis)
-    study.done("mu_hinf", f"RS {s['RS']['upper']:.4f}, NP {s['NP']['upper']:.4f}, RP {s['RP']['upper']:.4f}")
+    study.done("mu_hinf", f"RS {s['RS']['upper']:.4f}, NP {s['NP']['upper']:.4f}, RP {s['RP']['upper']:.4f}",
+               seconds=seconds, label="mu analysis of the H-infinity loop" if deferred else "")
 
 
 def _step_dk(study: _Study):
@@ -340,6 +370,7 @@ def _step_dk(study: _Study):
     dk = dksyn(plant.P, plant.nmeas, plant.ncon, blocks, max_iter=settings["max_iter"],
                max_dscale_order=settings["max_dscale_order"], tol=settings["tol"], patience=settings["patience"],
                w=w, progress=on_iteration)
+    _finish_mu_hinf(study)  # computed in the background meanwhile
     study.objects.update(dk=dk, w_dk=w)
     study.results["dk"] = {"table": [r.to_dict() for r in dk.iterations], "mu_peak": dk.mu_peak,
                            "mu_peak_lower": dk.mu_peak_lower, "mu_peak_frequency": dk.mu_peak_frequency,
