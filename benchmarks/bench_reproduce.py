@@ -46,7 +46,8 @@ sys.argv = ["robustfdi", *sys.argv[3:]]
 from robustfdi.cli import build_parser, main
 build_parser()
 import robustfdi.study.pitch_axis as pa
-record = {"import": [time.perf_counter() - _wall0, time.process_time() - _cpu0], "stages": {}, "buckets": {}}
+record = {"import": [time.perf_counter() - _wall0, time.process_time() - _cpu0], "stages": {}, "buckets": {},
+          "background_stages": {}}
 
 def clock():
     return time.perf_counter(), time.process_time()
@@ -76,10 +77,13 @@ begin, done = pa._Study.begin, pa._Study.done
 def timed_begin(self, step, what):
     current.update(stage=step, start=clock())
     return begin(self, step, what)
-def timed_done(self, step, summary):
+def timed_done(self, step, summary, **kwargs):
+    if current["stage"] != step:  # finished in the background beside a later stage (mu_hinf beside dk)
+        record["background_stages"][step] = kwargs.get("seconds", 0.0)
+        return done(self, step, summary, **kwargs)
     (w, c), current["stage"] = current["start"], None
     record["stages"][step] = [time.perf_counter() - w, time.process_time() - c]
-    return done(self, step, summary)
+    return done(self, step, summary, **kwargs)
 pa._Study.begin, pa._Study.done = timed_begin, timed_done
 
 import robustfdi.study.figures as figs, robustfdi.study.files as files, robustfdi.study.report as report
@@ -172,6 +176,9 @@ def bench_reproduce(preset: str, repeats: int, background: str, cpus: int | None
         stages_wall, stages_cpu = stages_wall + w, stages_cpu + c
         print(f"  {'stage ' + step:<28}{w:8.2f}{c:8.2f}")
     print(f"  {'stages together':<28}{stages_wall:8.2f}{stages_cpu:8.2f}")
+    for step in runs[0].get("background_stages", {}):
+        seconds = min(r["background_stages"][step] for r in runs)
+        print(f"  {'stage ' + step + ' (worker)':<28}{seconds:8.2f}{'':>8}   (in the background worker, beside the next stage)")
     for bucket, meaning in (("figures", "figures (main process)"), ("figure_wait", "waiting for background figs"),
                             ("worker_close", "stopping the worker"), ("write", "writing files")):
         if all(bucket in r["buckets"] for r in runs):
