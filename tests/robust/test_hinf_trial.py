@@ -13,11 +13,12 @@
 import numpy as np
 import pytest
 import scipy.linalg
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 
 from robustfdi.robust.hinf import _prepare
 from robustfdi.robust.hinf_feasibility import HamiltonianPair
-from robustfdi.robust.hinf_lapack import eigh, eigvals, eigvalsh, solve
+from robustfdi.robust.hinf_lapack import (complex_solve, condition_number, eigh, eigvals, eigvalsh, singular_values,
+                                         solve, svd)
 from robustfdi.robust.hinf_riccati import RiccatiFailure, _ordered_schur, near_axis_frequency
 
 from test_hinf import random_test_plant
@@ -112,6 +113,41 @@ def test_direct_eigenvalues_are_numpys_to_the_bit(seed, n, symmetric):
         eigvals(A)
 
 
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), m=st.integers(1, 40), n=st.integers(1, 40), singular=st.booleans())
+def test_direct_svd_and_solves_are_numpys_to_the_bit(seed, m, n, singular):
+    """singular_values, svd, condition_number and complex_solve (dgesdd / zgesdd with numpy's
+    workspace, zgesv) return numpy's numbers to the bit, so every verdict and value built on
+    them (the certificate's LU values at the peak, its condition test, the rank tests) is the one
+    numpy's would give."""
+    rng = np.random.default_rng(seed)
+    M = rng.standard_normal((m, n)) * 10.0 ** rng.uniform(-4, 4, (m, 1))
+    if singular:
+        M[-1] = 0.0
+    np.testing.assert_array_equal(singular_values(M), np.linalg.svd(M, compute_uv=False))
+    for ours, numpys in zip(svd(M), np.linalg.svd(M)):
+        np.testing.assert_array_equal(ours, numpys)
+    Z = M + 1j * rng.standard_normal((m, n))
+    np.testing.assert_array_equal(singular_values(Z), np.linalg.svd(Z, compute_uv=False))
+    S = rng.standard_normal((m, m)) * 10.0 ** rng.uniform(-4, 4, (m, 1))
+    if singular:
+        S[-1] = 0.0
+    assert condition_number(S) == np.linalg.cond(S)
+    pencil = 1j * rng.uniform(0.0, 10.0) * np.eye(m) - S
+    B = rng.standard_normal((m, 3)).astype(complex)
+    try:
+        expected = np.linalg.solve(pencil, B)
+    except np.linalg.LinAlgError:
+        with pytest.raises(np.linalg.LinAlgError):
+            complex_solve(pencil, B)
+    else:
+        np.testing.assert_array_equal(complex_solve(pencil, B), expected)
+    assert singular_values(np.zeros((0, 3))).shape == (0,)
+    M[0, 0] = np.inf
+    with pytest.raises(np.linalg.LinAlgError):
+        singular_values(M)
+
+
 def near_axis_by_definition(eigenvalues, axis_tol):
     """The near-axis test over all pairs: |Re| <= axis_tol |lambda|, or no other eigenvalue
     within |Re lambda| of the mirror image -conj(lambda)."""
@@ -137,3 +173,35 @@ def test_near_axis_frequency_equals_its_definition_over_all_pairs(seed, n, axis_
     eigenvalues = eigenvalues[rng.random(eigenvalues.size) < 0.9]
     for axis_tol in (1e-9, 1e-3):
         assert near_axis_frequency(eigenvalues, axis_tol) == near_axis_by_definition(eigenvalues, axis_tol)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(1, 6), nz=st.integers(0, 2), nw=st.integers(0, 2),
+       nmeas=st.integers(1, 2), ncon=st.integers(1, 2))
+def test_search_closing_at_half_rtol_is_a_prefix_of_the_quarter_rtol_search(seed, n, nz, nw, nmeas, ncon):
+    """hinfsyn's search stops at rtol/2 with the trials of a search to rtol/4: its gammas are
+    the first ones of that search (the same numbers), it ends as soon as the bracket is within
+    rtol/2, and both ends are tested gammas with the right verdicts."""
+    from robustfdi.errors import InfeasibleError
+    from robustfdi.robust.hinf_gamma_search import narrow_bracket
+
+    # no exogenous channels: the Riccati equations degenerate (R singular; excluded as in test_hinf)
+    assume(nz + nw > 0)
+    rtol = 1e-3
+    P = random_test_plant(seed, n, nz, nw, nmeas, ncon, 0.3)
+    runs = []
+    for width, spacing in ((0.25 * rtol, None), (0.5 * rtol, 0.25 * rtol)):
+        search = _prepare(P, nmeas, ncon, None, 200)
+        try:
+            bracket = narrow_bracket(search, *search.bracket(None), width, spacing)
+        except InfeasibleError:
+            return
+        runs.append((bracket, search))
+    ((quarter_low, quarter_high), quarter), ((low, high), half) = runs
+    gammas = [t.gamma for t in half.history]
+    assert gammas == [t.gamma for t in quarter.history][:len(gammas)]
+    assert high <= low * (1.0 + 0.5 * rtol)
+    verdicts = {t.gamma: t.feasible for t in half.history}
+    assert verdicts[high] and (low not in verdicts or not verdicts[low])
+    # the search to rtol/4 only went on narrowing the same bracket
+    assert low <= quarter_low <= quarter_high <= high

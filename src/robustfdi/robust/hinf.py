@@ -52,13 +52,14 @@ Module layout (one concept each):
    symmetric eigenvalue problem) and gamma exceeds the Parrott bound
    max(||[D1111, D1112]||, ||[D1111; D1121]||).
 4. Bracketing and narrowing until the feasible/infeasible bracket
-   [gamma_infeasible, gamma_feasible] is within rtol/4 (:func:`robustfdi.robust.hinf_gamma_search.narrow_bracket`): X and Y
+   [gamma_infeasible, gamma_feasible] is within rtol/2 (:func:`robustfdi.robust.hinf_gamma_search.narrow_bracket`,
+   trials offset by rtol/12 from the root estimate): X and Y
    decrease with gamma, so sqrt(rho(X Y)) at a tested gamma bounds the optimum from
    the other side, and the root of psi(u) = 1/rho(X Y) - u, u = gamma^-2 (nearly
    affine in u), is estimated by inverse quadratic / secant interpolation; trials
    are placed just below and just above the estimate so that the bracket closes in
-   few steps (5 and 6 Riccati pairs on the distillation and paper plants, 10 and 13
-   before).
+   few steps (5 gamma trials each on the distillation and paper plants; 10 and 13
+   with plain bisection, 6 on the paper plant when the search closed at rtol/4).
 5. The central controller (Q = 0) is built slightly above the optimum, where
    ``I - X Y / gamma^2`` is better conditioned: at gamma_feasible itself (its Riccati
    solutions are kept) when it lies at least rtol/16 above gamma_infeasible, else
@@ -78,6 +79,7 @@ Module layout (one concept each):
 from __future__ import annotations
 
 import control
+import numpy as np
 
 from robustfdi.errors import InfeasibleError, InputError, VerificationError
 from robustfdi.robust.hinf_assumptions import check_assumptions, partition_plant
@@ -96,8 +98,8 @@ def _prepare(P, nmeas, ncon, tolerances, max_iter):
     """Partition and check P, normalize it, and set up the gamma tests."""
     tol = HinfTolerances() if tolerances is None else tolerances
     A, B1, B2, C1, C2, D11, D12, D21, D22 = partition_plant(P, nmeas, ncon)
-    check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, tol.rank_tol, tol.axis_tol)
-    p = balance(normalize(A, B1, B2, C1, C2, D11, D12, D21, D22))
+    factors = check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, tol.rank_tol, tol.axis_tol)
+    p = balance(normalize(A, B1, B2, C1, C2, D11, D12, D21, D22, factors))
     return GammaSearch(p, parrott_bound(p.D11, ncon, nmeas), tol, max_iter)
 
 
@@ -105,7 +107,8 @@ def _finish(P, nmeas, ncon, search, gamma, solution, gamma_infeasible, rtol):
     AK, BK, CK, DK = restore_controller(search.p, *central_controller(search.p, gamma, *solution))
     K = control.ss(AK, BK, CK, DK, inputs=list(P.output_labels[-nmeas:]),
                    outputs=list(P.input_labels[-ncon:]), name="K")
-    return certify(P, K, nmeas, ncon, gamma, gamma_infeasible, rtol, search.tol.axis_tol,
+    plant = tuple(np.asarray(M, dtype=float) for M in (P.A, P.B, P.C, P.D))     # checked finite by _prepare
+    return certify(K, plant, (AK, BK, CK, DK), nmeas, ncon, gamma, gamma_infeasible, rtol, search.tol.axis_tol,
                    search.history)
 
 
@@ -151,7 +154,10 @@ def hinfsyn(P, nmeas, ncon, *, gamma_range=None, rtol=1e-3, tolerances=None,
     if not 0 < rtol < 1:
         raise InputError(f"rtol must lie in (0, 1), got {rtol}")
     search = _prepare(P, nmeas, ncon, tolerances, max_iter)
-    low, high = narrow_bracket(search, *search.bracket(gamma_range), 0.25 * rtol)
+    # trials placed as for a bracket of rtol/4, but the search stops at rtol/2: the trial
+    # that would narrow a bracket already within rtol/2 to rtol/4 (the paper plant's sixth,
+    # 0.55 ms of about 6) only tightens gamma_infeasible when it is infeasible
+    low, high = narrow_bracket(search, *search.bracket(gamma_range), 0.5 * rtol, spacing=0.25 * rtol)
     failures = []
     # the last feasible trial is reused when it keeps rtol/16 from the infeasible end;
     # on plants with ||X|| ~ 1e9 whether a central controller passes the check varies
