@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from robustfdi.errors import VerificationError
+from robustfdi.robust.allocator import warm_allocator
 from robustfdi.robust.mu_lower import complex_power_iteration, leading_singular
 from robustfdi.robust.mu_lower_certificate import certified_lower
 from robustfdi.robust.mu_lower_mixed import mixed_lower_bound
@@ -236,6 +237,7 @@ def mussv(M, blocks, *, upper_rtol: float = 1e-14, gap_rtol: float = 1e-11, lowe
     """
     st = BlockStructure(blocks)
     Mb = st.check_matrix(M)
+    warm_allocator()                 # the batch's temporaries are not page-faulted in anew per call
     # μ(sM) = s μ(M) for s > 0: work on max|M_ij| = 1 so that nothing under- or overflows
     scale = np.max(np.abs(Mb), axis=(1, 2))
     scale = np.where(scale > 0, scale, 1.0)

@@ -184,8 +184,9 @@ def _bloch_vector_reduced(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float = 1
     one = ~two & (largest > _TINY)
     if np.any(two):
         k = np.flatnonzero(two)
-        ak, ck, xk, gk = h[k, 0], h[k, 1], cross[k], gram[k]
-        n0 = (-h0[k, 0] / gk)[:, None] * _cross(ck, xk) + (-h0[k, 1] / gk)[:, None] * _cross(xk, ak)
+        hk, h0k, xk, gk = take_rows(h, k), take_rows(h0, k), take_rows(cross, k), take_rows(gram, k)
+        ak, ck = hk[:, 0], hk[:, 1]
+        n0 = (-h0k[:, 0] / gk)[:, None] * _cross(ck, xk) + (-h0k[:, 1] / gk)[:, None] * _cross(xk, ak)
         n[k] = _onto_sphere(n0, xk / np.sqrt(gk)[:, None], np.ones(k.size, dtype=bool))
     if np.any(one):
         k = np.flatnonzero(one)
@@ -224,7 +225,9 @@ def double_sigma_candidate(structure: BlockStructure, U: np.ndarray, V: np.ndarr
         summed = residual <= _PLANE_SUM_RTOL * np.maximum(scale, _TINY)
     else:
         summed = np.zeros(h0.shape[0], dtype=bool)
-    if np.any(summed):
+    if np.all(summed):
+        n = _bloch_vector_reduced(h0, h)
+    elif np.any(summed):
         n[summed] = _bloch_vector_reduced(h0[summed], h[summed])
     if not np.all(summed):
         n[~summed] = _bloch_vector_on_planes(h0[~summed], h[~summed])
@@ -310,7 +313,7 @@ def staged_candidates(structure: BlockStructure, U: np.ndarray, V: np.ndarray, s
 
     def double(rows):
         if rows.size:
-            u, v = double_sigma_candidate(structure, U[rows], V[rows])
+            u, v = double_sigma_candidate(structure, take_rows(U, rows), take_rows(V, rows))
             best[rows] = np.maximum(best[rows], score(rows, u, v))
 
     def short(rows):
@@ -328,6 +331,14 @@ def staged_candidates(structure: BlockStructure, U: np.ndarray, V: np.ndarray, s
             rows = rows[sigma[rows, 1] >= sigma[rows, 0] * (1.0 - double_rtol)]
         double(rows)
     return best
+
+
+def take_rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """a[rows] for an index array ``rows``, without a gathered copy (a itself) where rows is
+    0, 1, …, len(a) − 1 (every row in order, the usual case)."""
+    if rows.size == a.shape[0] and (rows.size < 2 or np.all(rows[1:] > rows[:-1])):
+        return a
+    return a[rows]
 
 
 def _normalized(v: np.ndarray) -> np.ndarray:
@@ -439,7 +450,7 @@ def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None
         rest &= ~far
     tried = np.flatnonzero(rest & (val > 0))
     if tried.size:
-        MQ, vectors, shift = M[tried] @ Q[tried], x[tried], lam[tried]
+        MQ, vectors, shift = take_rows(M, tried) @ take_rows(Q, tried), x[tried], lam[tried]
         pending = np.arange(tried.size)           # positions in ``tried`` not yet accurate
         for _ in range(_REFINE_STEPS):
             refined = _rayleigh_step(MQ[pending], vectors[pending], shift[pending])

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robustfdi.robust.mu_lower import accurate_rayleigh
+from robustfdi.robust.mu_lower import accurate_rayleigh, take_rows as _rows
 
 __all__ = ["sigma_max", "structured_norm", "delta_defects", "certified_lower"]
 
@@ -141,11 +141,6 @@ def _certify(st, M, candidate, vectors=None, *, verify_rtol, real_rtol):
     ok = np.all(delta_defects(st, M, Delta, lower, x, delta_norm=delta_norm) <= verify_rtol, axis=0) & (lower > 0)
     lower[~ok], Delta[~ok] = 0.0, 0.0
     return lower, Delta, ok
-
-
-def _rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """a[rows], without a gathered copy where rows are all of a's rows (the usual case)."""
-    return a if rows.size == a.shape[0] else a[rows]
 
 
 def _structured_rotation(st) -> np.ndarray:

@@ -236,17 +236,20 @@ def osborne_start(structure: BlockStructure, M: np.ndarray, *, sweeps: int = 12)
     power = np.add.reduceat(np.add.reduceat(power, st.in_starts, axis=1), st.out_starts, axis=2)
     b = power.shape[1]
     power = power * (1.0 - np.eye(b))
+    into = [np.ascontiguousarray(power[:, i, :]) for i in range(b - 1)]
+    out_of = [np.ascontiguousarray(power[:, :, i]) for i in range(b - 1)]
     logd = np.zeros((M.shape[0], b))
+    d2 = np.ones((M.shape[0], b))          # (d_j/d_last)², kept up to date column by column
     tiny = 1e-300
     for _ in range(sweeps):
         previous = logd.copy()
         for i in range(b - 1):
-            d2 = np.exp(2.0 * (logd - logd[:, -1:]))
-            rows = np.sum(power[:, i, :] / d2, axis=1)
-            cols = np.sum(power[:, :, i] * d2, axis=1)
+            rows = np.sum(into[i] / d2, axis=1)
+            cols = np.sum(out_of[i] * d2, axis=1)
             ok = (rows > tiny) & (cols > tiny)
             logd[:, i] = np.where(ok, 0.25 * (np.log(np.maximum(cols, tiny)) - np.log(np.maximum(rows, tiny))),
                                   logd[:, i])
+            d2[:, i] = np.exp(2.0 * logd[:, i])      # the last block's log-scaling stays 0
         if np.array_equal(logd, previous):
             break                       # a fixed point: the sweeps left would repeat it
     return np.clip(logd - logd[:, -1:], -60.0, 60.0)

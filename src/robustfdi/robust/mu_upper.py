@@ -32,7 +32,8 @@ from __future__ import annotations
 import numpy as np
 
 from robustfdi.robust.mu_bfgs import batched_bfgs
-from robustfdi.robust.mu_lower import eigen_score, gram_eigh, leading_singular, staged_candidates, structured_unitary
+from robustfdi.robust.mu_lower import (eigen_score, gram_eigh, leading_singular, staged_candidates, structured_unitary,
+                                       take_rows)
 from robustfdi.robust.mu_newton import newton_dscaled_norm
 from robustfdi.robust.mu_scaling import DScaling
 from robustfdi.robust.mu_structure import BlockStructure
@@ -136,9 +137,9 @@ def subspace_candidate(structure: BlockStructure, M: np.ndarray, A: np.ndarray, 
 
     def score(rows, u, v):
         Q = structured_unitary(structure, u, v)
-        b = left_solve(D_left[rows], u)
+        b = left_solve(take_rows(D_left, rows), u)
         b /= np.linalg.norm(b, axis=1)[:, None]
-        val, lam, b = eigen_score(M[rows], Q, b, screen_rtol=screen_rtol, return_vectors=True)
+        val, lam, b = eigen_score(take_rows(M, rows), Q, b, screen_rtol=screen_rtol, return_vectors=True)
         better = val > best[rows]
         k = rows[better]
         best[k], Q_best[k], lam_best[k], b_best[k] = val[better], Q[better], lam[better], b[better]
@@ -170,17 +171,18 @@ def minimize_dscaled_norm(structure: BlockStructure, M: np.ndarray, x0: np.ndarr
     scaling = DScaling(structure)
 
     def certified(idx, xs):
+        Mi = take_rows(M, idx)
         if scaling.scalar:
             D_left, D_right = scaling.diagonals(xs)
-            A = scaling.scaled(M[idx], xs)
+            A = scaling.scaled(Mi, xs)
         else:
             parts = scaling.blocks_of(xs)
             D_left, D_right = structure.assemble(parts, "left"), structure.assemble(parts, "right")
-            A = D_left @ M[idx] @ structure.assemble(scaling.inverse_blocks(parts), "right")
+            A = D_left @ Mi @ structure.assemble(scaling.inverse_blocks(parts), "right")
         if gap_rtol is None:
             return np.zeros(idx.size, dtype=bool), np.linalg.svd(A, compute_uv=False)[:, 0], None, None
         eigen = gram_eigh(A)
-        s, candidate = subspace_candidate(structure, M[idx], A, D_left, D_right, screen_rtol=_GAP_SCREEN_RTOL,
+        s, candidate = subspace_candidate(structure, Mi, A, D_left, D_right, screen_rtol=_GAP_SCREEN_RTOL,
                                           double_rtol=_GAP_DOUBLE_RTOL, eigen=eigen)
         return candidate[0] >= s[:, 0] * (1.0 - gap_rtol), s[:, 0], candidate, eigen
 
