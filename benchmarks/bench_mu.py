@@ -39,6 +39,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import resource  # noqa: E402
 import time  # noqa: E402
 
 import control  # noqa: E402
@@ -89,13 +90,16 @@ def bench_mussv(name, M, blocks, nblock, itype, repeats):
     t_ours, ours = best_time(lambda: mussv(M, blocks), repeats, clock=cpu)
     t_cold, cold = best_time(lambda: run_ab13md(M, nblock, itype, warm=False), repeats, clock=cpu)
     t_warm, warm = best_time(lambda: run_ab13md(M, nblock, itype, warm=True), repeats, clock=cpu)
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    mussv(M, blocks)
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
     upper, lower = np.atleast_1d(ours.upper), np.atleast_1d(ours.lower)
     ref = np.minimum(cold, warm)
     rel = (upper - ref) / ref
     gap = (upper - lower) / upper
     print(f"\n{name}: {M.shape[0]} frequencies, blocks {blocks}")
     print(f"  CPU    mussv {t_ours:8.3f} s | ab13md cold {t_cold:8.3f} s, warm {t_warm:8.3f} s | "
-          f"ratio mussv/ab13md(best) = {t_ours / min(t_cold, t_warm):.2f}")
+          f"ratio mussv/ab13md(best) = {t_ours / min(t_cold, t_warm):.2f}; page faults in one more mussv call: {faults}")
     print(f"  peak upper   mussv {upper.max():.10g} | ab13md {ref.max():.10g}   (mussv lower peak {lower.max():.10g})")
     print(f"  upper vs ab13md per frequency: max {rel.max():+.2e}, min {rel.min():+.2e}; "
           f"mussv lower at {np.mean(rel <= 1e-9):.1%} of frequencies (<= +1e-9)")

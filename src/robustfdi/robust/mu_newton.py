@@ -123,19 +123,46 @@ class _ScaledGram:
         return grad, hess
 
 
+# The Newton direction floors the Hessian's eigenvalues at this fraction of the largest.
+_EIGEN_FLOOR = 1e-10
+
+
 def _newton_direction(grad, hess):
-    """−H⁻¹g with H made positive definite (eigenvalues floored at 1e-10 of the largest),
-    scaled so that no parameter moves by more than ``_MAX_STEP``; the steepest-descent
-    direction where H vanishes (a linear objective: μ = 0 with the infimum not attained)."""
-    w, Q = _symmetric_eigh(0.5 * (hess + np.swapaxes(hess, 1, 2)))
-    floor = 1e-10 * np.max(np.abs(w), axis=1)
-    w = np.maximum(w, floor[:, None])
-    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-        step = -np.einsum("kij,kj->ki", Q, np.einsum("kji,kj->ki", Q, grad) / w)
+    """−H⁻¹g with H made positive definite (eigenvalues floored at ``_EIGEN_FLOOR`` of the
+    largest), scaled so that no parameter moves by more than ``_MAX_STEP``; the steepest-descent
+    direction where H vanishes (a linear objective: μ = 0 with the infimum not attained).
+    For more than two parameters, a batch whose every H is positive definite beyond the floor
+    (:func:`_clear_of_floor`) is solved directly, ``−H⁻¹g`` being then the floored step itself;
+    the eigendecomposition only serves batches where the floor acts."""
+    H = 0.5 * (hess + np.swapaxes(hess, 1, 2))
+    if H.shape[1] > 2 and _clear_of_floor(H):
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+            step = -np.linalg.solve(H, grad[:, :, None])[:, :, 0]
+    else:
+        w, Q = _symmetric_eigh(H)
+        floor = _EIGEN_FLOOR * np.max(np.abs(w), axis=1)
+        w = np.maximum(w, floor[:, None])
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+            step = -np.einsum("kij,kj->ki", Q, np.einsum("kji,kj->ki", Q, grad) / w)
     flat = ~np.all(np.isfinite(step), axis=1)
     step[flat] = -grad[flat]
     big = np.max(np.abs(step), axis=1)
     return step * np.minimum(1.0, _MAX_STEP / np.maximum(big, 1e-300))[:, None]
+
+
+def _clear_of_floor(H) -> bool:
+    """Whether every symmetric H (nw, p, p) of the batch has λ_min > ``_EIGEN_FLOOR``·λ_max:
+    true where the Cholesky factorization of ``H − τI`` with ``τ = _EIGEN_FLOOR·‖H‖_F ≥
+    _EIGEN_FLOOR·λ_max`` exists for every matrix (LAPACK ``potrf``, a tenth of an
+    eigendecomposition's cost for 4×4)."""
+    tau = _EIGEN_FLOOR * np.sqrt(np.sum(H * H, axis=(1, 2)))
+    if not np.all(np.isfinite(tau)):
+        return False
+    try:
+        factor = np.linalg.cholesky(H - tau[:, None, None] * np.eye(H.shape[1]))
+    except np.linalg.LinAlgError:
+        return False
+    return bool(np.all(np.isfinite(factor)))
 
 
 def _symmetric_eigh(H):
