@@ -23,7 +23,7 @@ from robustfdi.robust.mu_structure import BlockStructure
 
 __all__ = ["structured_unitary", "complex_power_iteration", "spectral_lower_bound", "singular_subspace_candidates",
            "block_norms", "rayleigh_eigenpair", "accurate_rayleigh", "eigen_score", "leading_singular", "gram_eigh",
-           "staged_candidates"]
+           "staged_candidates", "take_rows"]
 
 _TINY = 1e-300
 # Norms below this (squares below 1e-280, near the subnormal range) are recomputed scaled.
