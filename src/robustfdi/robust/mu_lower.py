@@ -170,24 +170,23 @@ def _bloch_vector_reduced(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float = 1
     orthogonal to d) where that is not zero, else any normal of d.  All-zero rows go to the SVD."""
     nw, b = h0.shape
     sq = lambda v: np.sum(v * v, axis=-1)  # noqa: E731
-    n = np.empty((nw, 3))
-    norms = sq(h)                                            # (nw, b)
-    largest = np.max(norms, axis=1)
     if b == 3:
         a, c = h[:, 0], h[:, 1]
         cross = _cross(a, c)
         gram = sq(cross)                                     # = S₁²S₂² of the 2×3 system
         # S₂/S₁ > rank_rtol ⇔ S₁²S₂² > rank_rtol² S₁⁴, with S₁² ≤ |a|² + |c|²
         two = gram > (rank_rtol * (sq(a) + sq(c))) ** 2 + _TINY
+        if np.all(two):                                      # the usual case: no row needs the rest
+            return _rank_two_point(h0, h, cross, gram)
     else:
         cross, gram, two = np.zeros((nw, 3)), np.zeros(nw), np.zeros(nw, dtype=bool)
+    n = np.empty((nw, 3))
+    norms = sq(h)                                            # (nw, b)
+    largest = np.max(norms, axis=1)
     one = ~two & (largest > _TINY)
     if np.any(two):
         k = np.flatnonzero(two)
-        hk, h0k, xk, gk = take_rows(h, k), take_rows(h0, k), take_rows(cross, k), take_rows(gram, k)
-        ak, ck = hk[:, 0], hk[:, 1]
-        n0 = (-h0k[:, 0] / gk)[:, None] * _cross(ck, xk) + (-h0k[:, 1] / gk)[:, None] * _cross(xk, ak)
-        n[k] = _onto_sphere(n0, xk / np.sqrt(gk)[:, None], np.ones(k.size, dtype=bool))
+        n[k] = _rank_two_point(h0[k], h[k], cross[k], gram[k])
     if np.any(one):
         k = np.flatnonzero(one)
         hk = h[k]
@@ -205,6 +204,14 @@ def _bloch_vector_reduced(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float = 1
     if rest.size:
         n[rest] = _bloch_vector_on_planes(h0[rest], h[rest], rank_rtol=rank_rtol)
     return n
+
+
+def _rank_two_point(h0, h, x, gram):
+    """The rank-2 case of :func:`_bloch_vector_reduced`: n₀ = (r₁ c×x + r₂ x×a)/|x|² with
+    a, c = h[:, 0], h[:, 1], x = a×c and gram = |x|², extended along x/|x| onto the sphere."""
+    a, c = h[:, 0], h[:, 1]
+    n0 = (-h0[:, 0] / gram)[:, None] * _cross(c, x) + (-h0[:, 1] / gram)[:, None] * _cross(x, a)
+    return _onto_sphere(n0, x / np.sqrt(gram)[:, None], np.ones(h0.shape[0], dtype=bool))
 
 
 # The b block equations of the double-σ̄ candidate sum to zero up to this (relative to the
@@ -234,8 +241,9 @@ def double_sigma_candidate(structure: BlockStructure, U: np.ndarray, V: np.ndarr
     up = 1.0 + n[:, 2]
     # α ∝ (1 + n_z, n_x + j n_y), or (n_x − j n_y, 1 − n_z) near the south pole
     south = up < 1e-8
-    alpha = np.where(south[:, None], np.stack([n[:, 0] - 1j * n[:, 1], 1.0 - n[:, 2] + 0j], axis=1),
-                     np.stack([up + 0j, n[:, 0] + 1j * n[:, 1]], axis=1))
+    alpha = np.stack([up + 0j, n[:, 0] + 1j * n[:, 1]], axis=1)
+    if np.any(south):
+        alpha = np.where(south[:, None], np.stack([n[:, 0] - 1j * n[:, 1], 1.0 - n[:, 2] + 0j], axis=1), alpha)
     alpha = _normalized(alpha)
     return np.einsum("kra,ka->kr", U2, alpha), np.einsum("kra,ka->kr", V2, alpha)
 
