@@ -96,6 +96,8 @@ def _eigenpair(st, M, D0, vectors, real_rtol):
         if st.has_real:
             good &= np.abs(lam_r.imag) <= real_rtol * mag
             lam_r = lam_r.real.astype(complex)
+        if np.all(good):
+            return lam_r, v
         lam[good], x[good], dense = lam_r[good], v[good], ~good
     rows = np.flatnonzero(dense)
     if rows.size:
@@ -123,21 +125,26 @@ def _certify(st, M, candidate, vectors=None, *, verify_rtol, real_rtol):
     lower = 0, Delta = 0, ok = False.
     """
     nw = M.shape[0]
-    lower, Delta = np.zeros(nw), np.zeros_like(candidate)
-    x = np.zeros((nw, M.shape[1]), dtype=complex)
     norm = structured_norm(st, candidate)
     rows = np.flatnonzero((norm > 0) & np.isfinite(norm))
-    delta_norm = np.zeros(nw)
     if rows.size:
         D0 = _rows(candidate, rows) / _rows(norm, rows)[:, None, None]
         lam, xr = _eigenpair(st, _rows(M, rows), D0, None if vectors is None else _rows(vectors, rows), real_rtol)
         found = lam != 0
         if not np.all(found):
             rows, D0, lam, xr = rows[found], D0[found], lam[found], xr[found]
-        Delta[rows] = D0 / lam[:, None, None]
-        x[rows] = xr
-        delta_norm[rows] = structured_norm(st, _rows(Delta, rows))
-        lower[rows] = 1.0 / delta_norm[rows]
+    if rows.size == nw:                       # every row has its Δ: no scattered copies
+        Delta, x = D0 / lam[:, None, None], xr
+        delta_norm = structured_norm(st, Delta)
+        lower = 1.0 / delta_norm
+    else:
+        lower, Delta, delta_norm = np.zeros(nw), np.zeros_like(candidate), np.zeros(nw)
+        x = np.zeros((nw, M.shape[1]), dtype=complex)
+        if rows.size:
+            Delta[rows] = D0 / lam[:, None, None]
+            x[rows] = xr
+            delta_norm[rows] = structured_norm(st, Delta[rows])
+            lower[rows] = 1.0 / delta_norm[rows]
     ok = np.all(delta_defects(st, M, Delta, lower, x, delta_norm=delta_norm) <= verify_rtol, axis=0) & (lower > 0)
     lower[~ok], Delta[~ok] = 0.0, 0.0
     return lower, Delta, ok

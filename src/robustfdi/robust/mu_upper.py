@@ -131,22 +131,29 @@ def subspace_candidate(structure: BlockStructure, M: np.ndarray, A: np.ndarray, 
     A's Gram eigendecomposition (:func:`robustfdi.robust.mu_lower.gram_eigh`) if computed."""
     s, U, V = leading_singular(A, eigen=eigen)
     nw = M.shape[0]
-    best, Q_best = np.full(nw, -1.0), np.zeros((nw, structure.n_out, structure.n_in), dtype=complex)
-    lam_best = np.zeros(nw, dtype=complex)
-    b_best, w_best = np.zeros((nw, structure.n_in), dtype=complex), np.zeros((nw, structure.n_out), dtype=complex)
+    kept = [np.full(nw, -1.0), np.zeros((nw, structure.n_out, structure.n_in), dtype=complex),
+            np.zeros(nw, dtype=complex), np.zeros((nw, structure.n_in), dtype=complex),
+            np.zeros((nw, structure.n_out), dtype=complex)]       # value, Q, λ, b, w of the best so far
 
     def score(rows, u, v):
         Q = structured_unitary(structure, u, v)
         b = left_solve(take_rows(D_left, rows), u)
         b /= np.linalg.norm(b, axis=1)[:, None]
         val, lam, b = eigen_score(take_rows(M, rows), Q, b, screen_rtol=screen_rtol, return_vectors=True)
+        best = kept[0]
         better = val > best[rows]
+        if better.all() and take_rows(best, rows) is best:
+            # every row, all better (the first candidate): the new arrays are the best ones
+            w = D_right * v if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right, v)
+            kept[:] = [val.copy(), Q, lam, b, w]
+            return val
         k = rows[better]
-        best[k], Q_best[k], lam_best[k], b_best[k] = val[better], Q[better], lam[better], b[better]
-        w_best[k] = D_right[k] * v[better] if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right[k], v[better])
+        best[k], kept[1][k], kept[2][k], kept[3][k] = val[better], Q[better], lam[better], b[better]
+        kept[4][k] = D_right[k] * v[better] if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right[k], v[better])
         return np.maximum(val, best[rows])
 
     staged_candidates(structure, U, V, s, score, double_rtol=double_rtol)
+    best, Q_best, lam_best, b_best, w_best = kept
     return s, (np.maximum(best, 0.0), Q_best, lam_best, b_best, w_best)
 
 
