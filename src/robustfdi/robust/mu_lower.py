@@ -434,6 +434,8 @@ def _rayleigh_step(MQ, x, lam):
         return None
     big = np.max(np.abs(y), axis=1)
     usable = np.isfinite(big) & (big > 0)          # scaled first: |y| reaches 1e300 near λ
+    if usable.all():
+        return _normalized(y / big[:, None])
     y = np.where(usable[:, None], y, x) / np.where(usable, big, 1.0)[:, None]
     return np.where(usable[:, None], _normalized(y), x)
 
@@ -461,7 +463,7 @@ def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None
         MQ, vectors, shift = take_rows(M, tried) @ take_rows(Q, tried), x[tried], lam[tried]
         pending = np.arange(tried.size)           # positions in ``tried`` not yet accurate
         for _ in range(_REFINE_STEPS):
-            refined = _rayleigh_step(MQ[pending], vectors[pending], shift[pending])
+            refined = _rayleigh_step(take_rows(MQ, pending), take_rows(vectors, pending), take_rows(shift, pending))
             if refined is None:
                 break
             rows = tried[pending]

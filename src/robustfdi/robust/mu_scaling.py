@@ -247,8 +247,11 @@ def osborne_start(structure: BlockStructure, M: np.ndarray, *, sweeps: int = 12)
             rows = np.sum(into[i] / d2, axis=1)
             cols = np.sum(out_of[i] * d2, axis=1)
             ok = (rows > tiny) & (cols > tiny)
-            logd[:, i] = np.where(ok, 0.25 * (np.log(np.maximum(cols, tiny)) - np.log(np.maximum(rows, tiny))),
-                                  logd[:, i])
+            if ok.all():                      # every block coupled (the usual case)
+                logd[:, i] = 0.25 * (np.log(cols) - np.log(rows))
+            else:
+                logd[:, i] = np.where(ok, 0.25 * (np.log(np.maximum(cols, tiny)) - np.log(np.maximum(rows, tiny))),
+                                      logd[:, i])
             d2[:, i] = np.exp(2.0 * logd[:, i])      # the last block's log-scaling stays 0
         if np.array_equal(logd, previous):
             break                       # a fixed point: the sweeps left would repeat it
