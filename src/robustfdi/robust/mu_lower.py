@@ -23,7 +23,7 @@ from robustfdi.robust.mu_structure import BlockStructure
 
 __all__ = ["structured_unitary", "complex_power_iteration", "spectral_lower_bound", "singular_subspace_candidates",
            "block_norms", "rayleigh_eigenpair", "accurate_rayleigh", "eigen_score", "leading_singular", "gram_eigh",
-           "staged_candidates"]
+           "staged_candidates", "take_rows"]
 
 _TINY = 1e-300
 # Norms below this (squares below 1e-280, near the subnormal range) are recomputed scaled.
@@ -170,23 +170,23 @@ def _bloch_vector_reduced(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float = 1
     orthogonal to d) where that is not zero, else any normal of d.  All-zero rows go to the SVD."""
     nw, b = h0.shape
     sq = lambda v: np.sum(v * v, axis=-1)  # noqa: E731
-    n = np.empty((nw, 3))
-    norms = sq(h)                                            # (nw, b)
-    largest = np.max(norms, axis=1)
     if b == 3:
         a, c = h[:, 0], h[:, 1]
         cross = _cross(a, c)
         gram = sq(cross)                                     # = S₁²S₂² of the 2×3 system
         # S₂/S₁ > rank_rtol ⇔ S₁²S₂² > rank_rtol² S₁⁴, with S₁² ≤ |a|² + |c|²
         two = gram > (rank_rtol * (sq(a) + sq(c))) ** 2 + _TINY
+        if np.all(two):                                      # the usual case: no row needs the rest
+            return _rank_two_point(h0, h, cross, gram)
     else:
         cross, gram, two = np.zeros((nw, 3)), np.zeros(nw), np.zeros(nw, dtype=bool)
+    n = np.empty((nw, 3))
+    norms = sq(h)                                            # (nw, b)
+    largest = np.max(norms, axis=1)
     one = ~two & (largest > _TINY)
     if np.any(two):
         k = np.flatnonzero(two)
-        ak, ck, xk, gk = h[k, 0], h[k, 1], cross[k], gram[k]
-        n0 = (-h0[k, 0] / gk)[:, None] * _cross(ck, xk) + (-h0[k, 1] / gk)[:, None] * _cross(xk, ak)
-        n[k] = _onto_sphere(n0, xk / np.sqrt(gk)[:, None], np.ones(k.size, dtype=bool))
+        n[k] = _rank_two_point(h0[k], h[k], cross[k], gram[k])
     if np.any(one):
         k = np.flatnonzero(one)
         hk = h[k]
@@ -204,6 +204,14 @@ def _bloch_vector_reduced(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float = 1
     if rest.size:
         n[rest] = _bloch_vector_on_planes(h0[rest], h[rest], rank_rtol=rank_rtol)
     return n
+
+
+def _rank_two_point(h0, h, x, gram):
+    """The rank-2 case of :func:`_bloch_vector_reduced`: n₀ = (r₁ c×x + r₂ x×a)/|x|² with
+    a, c = h[:, 0], h[:, 1], x = a×c and gram = |x|², extended along x/|x| onto the sphere."""
+    a, c = h[:, 0], h[:, 1]
+    n0 = (-h0[:, 0] / gram)[:, None] * _cross(c, x) + (-h0[:, 1] / gram)[:, None] * _cross(x, a)
+    return _onto_sphere(n0, x / np.sqrt(gram)[:, None], np.ones(h0.shape[0], dtype=bool))
 
 
 # The b block equations of the double-σ̄ candidate sum to zero up to this (relative to the
@@ -224,15 +232,18 @@ def double_sigma_candidate(structure: BlockStructure, U: np.ndarray, V: np.ndarr
         summed = residual <= _PLANE_SUM_RTOL * np.maximum(scale, _TINY)
     else:
         summed = np.zeros(h0.shape[0], dtype=bool)
-    if np.any(summed):
+    if np.all(summed):
+        n = _bloch_vector_reduced(h0, h)
+    elif np.any(summed):
         n[summed] = _bloch_vector_reduced(h0[summed], h[summed])
     if not np.all(summed):
         n[~summed] = _bloch_vector_on_planes(h0[~summed], h[~summed])
     up = 1.0 + n[:, 2]
     # α ∝ (1 + n_z, n_x + j n_y), or (n_x − j n_y, 1 − n_z) near the south pole
     south = up < 1e-8
-    alpha = np.where(south[:, None], np.stack([n[:, 0] - 1j * n[:, 1], 1.0 - n[:, 2] + 0j], axis=1),
-                     np.stack([up + 0j, n[:, 0] + 1j * n[:, 1]], axis=1))
+    alpha = np.stack([up + 0j, n[:, 0] + 1j * n[:, 1]], axis=1)
+    if np.any(south):
+        alpha = np.where(south[:, None], np.stack([n[:, 0] - 1j * n[:, 1], 1.0 - n[:, 2] + 0j], axis=1), alpha)
     alpha = _normalized(alpha)
     return np.einsum("kra,ka->kr", U2, alpha), np.einsum("kra,ka->kr", V2, alpha)
 
@@ -310,7 +321,7 @@ def staged_candidates(structure: BlockStructure, U: np.ndarray, V: np.ndarray, s
 
     def double(rows):
         if rows.size:
-            u, v = double_sigma_candidate(structure, U[rows], V[rows])
+            u, v = double_sigma_candidate(structure, take_rows(U, rows), take_rows(V, rows))
             best[rows] = np.maximum(best[rows], score(rows, u, v))
 
     def short(rows):
@@ -328,6 +339,14 @@ def staged_candidates(structure: BlockStructure, U: np.ndarray, V: np.ndarray, s
             rows = rows[sigma[rows, 1] >= sigma[rows, 0] * (1.0 - double_rtol)]
         double(rows)
     return best
+
+
+def take_rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """a[rows] for an index array ``rows``, without a gathered copy (a itself) where rows is
+    0, 1, …, len(a) − 1 (every row in order, the usual case)."""
+    if rows.size == a.shape[0] and (rows.size < 2 or np.all(rows[1:] > rows[:-1])):
+        return a
+    return a[rows]
 
 
 def _normalized(v: np.ndarray) -> np.ndarray:
@@ -415,6 +434,8 @@ def _rayleigh_step(MQ, x, lam):
         return None
     big = np.max(np.abs(y), axis=1)
     usable = np.isfinite(big) & (big > 0)          # scaled first: |y| reaches 1e300 near λ
+    if usable.all():
+        return _normalized(y / big[:, None])
     y = np.where(usable[:, None], y, x) / np.where(usable, big, 1.0)[:, None]
     return np.where(usable[:, None], _normalized(y), x)
 
@@ -439,10 +460,10 @@ def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None
         rest &= ~far
     tried = np.flatnonzero(rest & (val > 0))
     if tried.size:
-        MQ, vectors, shift = M[tried] @ Q[tried], x[tried], lam[tried]
+        MQ, vectors, shift = take_rows(M, tried) @ take_rows(Q, tried), x[tried], lam[tried]
         pending = np.arange(tried.size)           # positions in ``tried`` not yet accurate
         for _ in range(_REFINE_STEPS):
-            refined = _rayleigh_step(MQ[pending], vectors[pending], shift[pending])
+            refined = _rayleigh_step(take_rows(MQ, pending), take_rows(vectors, pending), take_rows(shift, pending))
             if refined is None:
                 break
             rows = tried[pending]

@@ -32,7 +32,8 @@ from __future__ import annotations
 import numpy as np
 
 from robustfdi.robust.mu_bfgs import batched_bfgs
-from robustfdi.robust.mu_lower import eigen_score, gram_eigh, leading_singular, staged_candidates, structured_unitary
+from robustfdi.robust.mu_lower import (eigen_score, gram_eigh, leading_singular, staged_candidates, structured_unitary,
+                                       take_rows)
 from robustfdi.robust.mu_newton import newton_dscaled_norm
 from robustfdi.robust.mu_scaling import DScaling
 from robustfdi.robust.mu_structure import BlockStructure
@@ -130,22 +131,29 @@ def subspace_candidate(structure: BlockStructure, M: np.ndarray, A: np.ndarray, 
     A's Gram eigendecomposition (:func:`robustfdi.robust.mu_lower.gram_eigh`) if computed."""
     s, U, V = leading_singular(A, eigen=eigen)
     nw = M.shape[0]
-    best, Q_best = np.full(nw, -1.0), np.zeros((nw, structure.n_out, structure.n_in), dtype=complex)
-    lam_best = np.zeros(nw, dtype=complex)
-    b_best, w_best = np.zeros((nw, structure.n_in), dtype=complex), np.zeros((nw, structure.n_out), dtype=complex)
+    kept = [np.full(nw, -1.0), np.zeros((nw, structure.n_out, structure.n_in), dtype=complex),
+            np.zeros(nw, dtype=complex), np.zeros((nw, structure.n_in), dtype=complex),
+            np.zeros((nw, structure.n_out), dtype=complex)]       # value, Q, λ, b, w of the best so far
 
     def score(rows, u, v):
         Q = structured_unitary(structure, u, v)
-        b = left_solve(D_left[rows], u)
+        b = left_solve(take_rows(D_left, rows), u)
         b /= np.linalg.norm(b, axis=1)[:, None]
-        val, lam, b = eigen_score(M[rows], Q, b, screen_rtol=screen_rtol, return_vectors=True)
+        val, lam, b = eigen_score(take_rows(M, rows), Q, b, screen_rtol=screen_rtol, return_vectors=True)
+        best = kept[0]
         better = val > best[rows]
+        if better.all() and take_rows(best, rows) is best:
+            # every row, all better (the first candidate): the new arrays are the best ones
+            w = D_right * v if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right, v)
+            kept[:] = [val.copy(), Q, lam, b, w]
+            return val
         k = rows[better]
-        best[k], Q_best[k], lam_best[k], b_best[k] = val[better], Q[better], lam[better], b[better]
-        w_best[k] = D_right[k] * v[better] if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right[k], v[better])
+        best[k], kept[1][k], kept[2][k], kept[3][k] = val[better], Q[better], lam[better], b[better]
+        kept[4][k] = D_right[k] * v[better] if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right[k], v[better])
         return np.maximum(val, best[rows])
 
     staged_candidates(structure, U, V, s, score, double_rtol=double_rtol)
+    best, Q_best, lam_best, b_best, w_best = kept
     return s, (np.maximum(best, 0.0), Q_best, lam_best, b_best, w_best)
 
 
@@ -170,17 +178,18 @@ def minimize_dscaled_norm(structure: BlockStructure, M: np.ndarray, x0: np.ndarr
     scaling = DScaling(structure)
 
     def certified(idx, xs):
+        Mi = take_rows(M, idx)
         if scaling.scalar:
             D_left, D_right = scaling.diagonals(xs)
-            A = scaling.scaled(M[idx], xs)
+            A = scaling.scaled(Mi, xs)
         else:
             parts = scaling.blocks_of(xs)
             D_left, D_right = structure.assemble(parts, "left"), structure.assemble(parts, "right")
-            A = D_left @ M[idx] @ structure.assemble(scaling.inverse_blocks(parts), "right")
+            A = D_left @ Mi @ structure.assemble(scaling.inverse_blocks(parts), "right")
         if gap_rtol is None:
             return np.zeros(idx.size, dtype=bool), np.linalg.svd(A, compute_uv=False)[:, 0], None, None
         eigen = gram_eigh(A)
-        s, candidate = subspace_candidate(structure, M[idx], A, D_left, D_right, screen_rtol=_GAP_SCREEN_RTOL,
+        s, candidate = subspace_candidate(structure, Mi, A, D_left, D_right, screen_rtol=_GAP_SCREEN_RTOL,
                                           double_rtol=_GAP_DOUBLE_RTOL, eigen=eigen)
         return candidate[0] >= s[:, 0] * (1.0 - gap_rtol), s[:, 0], candidate, eigen
 
