@@ -152,3 +152,23 @@ def test_double_sigma_max_lower_bound_in_closed_form():
     # the certified early stop of the scaling optimization loses nothing
     full = mussv(M, blocks, gap_rtol=None)
     assert np.all(b.upper <= full.upper * (1 + 1e-11))
+
+
+def test_curves_on_the_refined_grid_are_the_bounds_evaluated_there():
+    """Each curve's values at the refinement points (its own ones taken from its refinement,
+    the other curves' ones evaluated) equal mussv of the loop's response at the returned
+    grid, evaluated in one batch: to the rounding of the response in different batches."""
+    N, _ = _distillation_closed_loop()
+    blocks = [[1, 1], [1, 1], [2, 2]]
+    r = mu_analysis(N, blocks)
+    assert r.w.size > 200 and np.all(np.diff(r.w) > 0)            # the refined points are in
+    G = freqresp(N, r.w)
+    for upper, lower, rows, cols, structure in ((r.rs_upper, r.rs_lower, [0, 1], [0, 1], blocks[:2]),
+                                                (r.np_upper, r.np_lower, [2, 3], [2, 3], blocks[2:]),
+                                                (r.rp_upper, r.rp_lower, [0, 1, 2, 3], [0, 1, 2, 3], blocks)):
+        fresh = mussv(G[:, rows][:, :, cols], structure, lower_iterations=60)
+        np.testing.assert_allclose(upper, fresh.upper, rtol=1e-12)
+        # the power iteration's lower bound may stop on another iterate, never above the upper bound
+        assert np.all(lower <= upper * (1 + 1e-12))
+    peak = int(np.argmax(r.rp_upper))
+    assert r.rp_peak.upper == r.rp_upper[peak] and r.rp_peak.frequency == r.w[peak]

@@ -174,7 +174,8 @@ def _local_maxima(values, fraction, limit):
 
 
 def _refine(curve: _Curve, w, upper, *, fraction, limit, points, xtol, max_rounds, options):
-    """New frequencies around each peak of ``upper`` on ``w`` (sorted), by bracket shrinking.
+    """(new frequencies around each peak of ``upper`` on ``w`` (sorted), by bracket
+    shrinking, and the curve's :class:`MuBounds` there, or None if there are none).
 
     All peaks of the curve are refined together: each round samples ``points`` interior
     points of every open bracket in one batched :func:`mussv` call, then shrinks each
@@ -185,13 +186,14 @@ def _refine(curve: _Curve, w, upper, *, fraction, limit, points, xtol, max_round
     lo = logw[np.maximum(peaks - 1, 0)]
     hi = logw[np.minimum(peaks + 1, w.size - 1)]
     center, best = logw[peaks].copy(), upper[peaks].copy()
-    added = []
+    added, found = [], []
     for _ in range(max_rounds):
         open_ = np.flatnonzero(hi - lo >= xtol)
         if open_.size == 0:
             break
         trial = np.stack([np.linspace(lo[k], hi[k], points + 2)[1:-1] for k in open_])   # (peaks, points)
-        vals = curve.evaluate(10.0 ** trial.ravel(), options).upper.reshape(trial.shape)
+        found.append(curve.evaluate(10.0 ** trial.ravel(), options))
+        vals = found[-1].upper.reshape(trial.shape)
         added.append(trial.ravel())
         for row, k in enumerate(open_):
             j = int(np.argmax(vals[row]))
@@ -204,7 +206,31 @@ def _refine(curve: _Curve, w, upper, *, fraction, limit, points, xtol, max_round
             below, above = pts[pts < center[k] - tie], pts[pts > center[k] + tie]
             lo[k] = below.max() if below.size else lo[k]
             hi[k] = above.min() if above.size else hi[k]
-    return 10.0 ** np.concatenate(added) if added else np.zeros(0)
+    if not added:
+        return np.zeros(0), None
+    bounds = found[0]
+    for more in found[1:]:
+        bounds = _concatenate(bounds, more)
+    return 10.0 ** np.concatenate(added), bounds
+
+
+def _on_points(curve: _Curve, points, known_w, known: MuBounds | None, options) -> MuBounds:
+    """The curve's bounds at ``points``: taken from ``known`` (the bounds at ``known_w``)
+    where a point is one of ``known_w``, evaluated for the others.  :func:`mussv` bounds
+    each frequency by itself (its batch arrays are elementwise along the frequencies), so a
+    bound taken over is the one a new evaluation would give."""
+    if known is None or known_w.size == 0:
+        return curve.evaluate(points, options)
+    order = np.argsort(known_w, kind="stable")
+    position = np.minimum(np.searchsorted(known_w[order], points), known_w.size - 1)
+    hit = known_w[order][position] == points
+    source = np.empty(points.size, dtype=int)
+    source[hit] = order[position[hit]]
+    missing = points[~hit]
+    source[~hit] = known_w.size + np.arange(missing.size)
+    if missing.size:
+        known = _concatenate(known, curve.evaluate(missing, options))
+    return _select(known, source)
 
 
 def mu_analysis(closed_loop, blocks, w=None, *, performance_blocks: int = 1, grid_points: int = 200,
@@ -275,16 +301,18 @@ def mu_analysis(closed_loop, blocks, w=None, *, performance_blocks: int = 1, gri
         bounds = {name: _select(_concatenate(bounds[name], c.evaluate(ends, grid_options)), order)
                   for name, c in curves.items()}
         base = np.r_[base, ends][order]
-    extra = np.concatenate([_refine(c, base, bounds[name].upper, fraction=peak_fraction, limit=max_peaks,
-                                    points=refine_points, xtol=peak_xtol, max_rounds=max_refine_rounds,
-                                    options=grid_options) for name, c in curves.items()])
-    extra = np.setdiff1d(extra, base)
+    refined = {name: _refine(c, base, bounds[name].upper, fraction=peak_fraction, limit=max_peaks,
+                             points=refine_points, xtol=peak_xtol, max_rounds=max_refine_rounds,
+                             options=grid_options) for name, c in curves.items()}
+    # every curve on every refined frequency; a curve's own refinement points are not evaluated again
+    extra = np.setdiff1d(np.concatenate([points for points, _ in refined.values()]), base)
     grid = np.r_[base, extra]
     order = np.argsort(grid)
     grid = grid[order]
     for name, c in curves.items():
         if extra.size:
-            bounds[name] = _select(_concatenate(bounds[name], c.evaluate(extra, grid_options)), order)
+            on_extra = _on_points(c, extra, *refined[name], grid_options)
+            bounds[name] = _select(_concatenate(bounds[name], on_extra), order)
         # the peak's lower bound with a longer, multi-start power iteration
         k = int(np.argmax(bounds[name].upper))
         thorough = c.evaluate(grid[k:k + 1], peak_options)
