@@ -5,6 +5,7 @@ import math
 import control
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 from scipy.integrate import solve_ivp
 
 from robustfdi.aircraft import linearize, simulate, trim
@@ -274,3 +275,35 @@ def test_saturated_autothrottle_integral_tracks_back_with_its_time_constant():
     assert throttle == pytest.approx(0.5 + 0.05 * 2.0 + 0.01 * 3.0) and rate == pytest.approx(2.0)
     with pytest.raises(InputError, match="tracking_time_s must be positive, got 0"):
         Autothrottle(tracking_time_s=0.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(vt=st.floats(300.0, 900.0), alpha=st.floats(-0.15, 0.6), q=st.floats(-1.0, 1.0),
+       elevator=st.floats(-25.0, 25.0), altitude=st.floats(0.0, 40000.0), w_gust=st.floats(-20.0, 20.0))
+def test_normal_acceleration_is_the_last_value_of_the_equations_of_motion_to_the_bit(vt, alpha, q, elevator,
+                                                                                      altitude, w_gust):
+    # the samples of a run take an from normal_acceleration, the integration from derivatives_and_an
+    from robustfdi.aircraft.data import f16_data
+    from robustfdi.aircraft.dynamics import derivatives_and_an, normal_acceleration
+
+    data = f16_data()
+    full = derivatives_and_an(data, vt, alpha, 0.1, q, 50.0, 0.5, elevator, altitude, 0.3, w_gust)
+    assert normal_acceleration(data, vt, alpha, q, elevator, altitude, w_gust) == full[5]
+
+
+def test_sampled_outputs_are_those_of_the_right_hand_side(paper_trim):
+    # the samples (an, outputs) come from normal_acceleration: they equal the equations of
+    # motion at the sampled state and surface deflection (actuator in the loop, fault on)
+    from robustfdi.aircraft.data import f16_data
+    from robustfdi.aircraft.dynamics import derivatives_and_an
+    from robustfdi.aircraft.simulate import _RAD_TO_DEG
+
+    run = simulate(paper_trim, 2.0, elevator=lambda t: paper_trim.elevator_deg + (1.0 if t >= 0.3 else 0.0),
+                   actuator=True, dt=0.05, elevator_fault=lambda t: 0.5 if t >= 1.0 else 0.0)
+    data = f16_data()
+    for k in (0, 10, 25, len(run.t) - 1):
+        vt, alpha, theta, q, power = run.states[k]
+        full = derivatives_and_an(data, vt, alpha, theta, q, power, paper_trim.throttle, run.elevator_deg[k],
+                                  run.altitude_ft[k], paper_trim.xcg)
+        assert run.an_g[k] == full[5]
+        assert run.outputs[k].tolist() == [_RAD_TO_DEG * alpha, _RAD_TO_DEG * q, full[5]]

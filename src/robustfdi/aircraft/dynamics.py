@@ -50,14 +50,10 @@ def derivatives_and_an(
     # Python floats: the same IEEE arithmetic as numpy scalars (the solver's state entries)
     # at half the cost per operation
     vt, alpha, theta, q, power = float(vt), float(alpha), float(theta), float(q), float(power)
-    qbar = atmosphere.dynamic_pressure(vt, altitude_ft)
+    qbar, alpha_aero_deg, (cxq, _, cmq), rate_term, cz = _z_force(data, vt, alpha, q, elevator_deg, altitude_ft,
+                                                                   w_gust)
     mach = atmosphere.mach(vt, altitude_ft)
-    alpha_aero_deg = math.degrees(alpha + w_gust / vt)
-
-    cxq, czq, cmq = data.damping.lookup_rows(alpha_aero_deg, _DAMPING_ROWS)
-    rate_term = data.chord_ft * q * 0.5 / vt
     cx = data.cx(alpha_aero_deg, elevator_deg) + rate_term * cxq
-    cz = data.cz(alpha_aero_deg) + data.cz_elevator_per_deg * elevator_deg + rate_term * czq
     cm = data.cm(alpha_aero_deg, elevator_deg) + rate_term * cmq + cz * (data.xcg_ref - xcg)
 
     qs = qbar * data.wing_area_ft2
@@ -75,6 +71,28 @@ def derivatives_and_an(
     q_dot = data.inverse_iyy * qs * data.chord_ft * cm
     an_g = -accel_z / g
     return vt_dot, alpha_dot, q, q_dot, power_dot, an_g
+
+
+def _z_force(data: F16Data, vt: float, alpha: float, q: float, elevator_deg: float, altitude_ft: float,
+             w_gust: float):
+    """(qbar, aerodynamic alpha in deg, damping derivatives (CXq, CZq, Cmq), cbar q / (2 VT), CZ)
+    at one state (Python floats): the part of :func:`derivatives_and_an` that the normal
+    acceleration needs."""
+    qbar = atmosphere.dynamic_pressure(vt, altitude_ft)
+    alpha_aero_deg = math.degrees(alpha + w_gust / vt)
+    damping = data.damping.lookup_rows(alpha_aero_deg, _DAMPING_ROWS)
+    rate_term = data.chord_ft * q * 0.5 / vt
+    cz = data.cz(alpha_aero_deg) + data.cz_elevator_per_deg * elevator_deg + rate_term * damping[1]
+    return qbar, alpha_aero_deg, damping, rate_term, cz
+
+
+def normal_acceleration(data: F16Data, vt: float, alpha: float, q: float, elevator_deg: float,
+                        altitude_ft: float, w_gust: float = 0.0) -> float:
+    """an (g) at one state: the last value of :func:`derivatives_and_an`, to the bit (the same
+    operations), without the other forces, the moment and the engine."""
+    vt, alpha, q = float(vt), float(alpha), float(q)
+    qbar, _, _, _, cz = _z_force(data, vt, alpha, q, elevator_deg, altitude_ft, w_gust)
+    return -(data.inverse_mass * (qbar * data.wing_area_ft2) * cz) / data.gravity
 
 
 def altitude_rate(vt: float, alpha: float, theta: float) -> float:

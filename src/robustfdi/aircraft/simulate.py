@@ -42,7 +42,7 @@ import numpy as np
 from robustfdi.aircraft import atmosphere, envelope
 from robustfdi.aircraft.autothrottle import Autothrottle
 from robustfdi.aircraft.data import f16_data
-from robustfdi.aircraft.dynamics import altitude_rate, derivatives_and_an
+from robustfdi.aircraft.dynamics import altitude_rate, derivatives_and_an, normal_acceleration
 from robustfdi.aircraft.integrate import integrate_piecewise
 from robustfdi.aircraft.trim import TrimPoint
 from robustfdi.errors import InputError, SimulationError
@@ -242,8 +242,11 @@ def simulate(
             return float(controller.command(*controller_args(t, xc, y, air)))
         return float(elevator(t)) if elevator is not None else tp.elevator_deg
 
-    def evaluate(t, z):
-        """(dz, surface deflection, command, y, gust) at time t and state z."""
+    def evaluate(t, z, derivatives=True):
+        """(dz, surface deflection, command, y, gust, altitude, throttle, air data) at time t and
+        state z; ``derivatives=False``: the same but dz (None), for the samples of the run
+        (the airframe's normal acceleration alone, :func:`dynamics.normal_acceleration`, the
+        same numbers to the bit)."""
         vt, alpha, theta, q, power = z[:5].tolist()
         if not np.isfinite(z).all():
             # the integrator probes a diverged state before it gives up; name it here
@@ -259,6 +262,9 @@ def simulate(
         throttle_now, integral_rate = throttle_at(t, z)
 
         def airframe(surface):
+            if not derivatives:
+                an = normal_acceleration(data, vt, alpha, q, surface, altitude, w_gust)
+                return None, np.array([_RAD_TO_DEG * alpha, _RAD_TO_DEG * q, an])
             derivs = derivatives_and_an(data, vt, alpha, theta, q, power, throttle_now, surface,
                                         altitude, tp.xcg, w_gust)
             return derivs, np.array([_RAD_TO_DEG * alpha, _RAD_TO_DEG * q, derivs[5]])
@@ -270,6 +276,8 @@ def simulate(
             surface = z[i_actuator] + fault
             derivs, y = airframe(surface)
             cmd = command(t, xc, y, air)
+            if not derivatives:
+                return None, surface, cmd, y, w_gust, altitude, throttle_now, air
             extra.append(_rate_limited_actuator(cmd, z[i_actuator]))
         else:
             cmd = command(t, xc, airframe(tp.elevator_deg + fault)[1], air)
@@ -284,6 +292,8 @@ def simulate(
                 raise SimulationError(f"the algebraic loop through the an feedthrough did not converge at t={t:.4f} s")
             surface = cmd + fault
             derivs, y = airframe(surface)
+        if not derivatives:
+            return None, surface, cmd, y, w_gust, altitude, throttle_now, air
         if integral_rate is not None:
             extra.append(integral_rate)
         dxc = controller.derivative(*controller_args(t, xc, y, air)) if controller is not None else ()
@@ -327,7 +337,7 @@ def simulate(
     if not solution.success:
         raise SimulationError(f"the integrator stopped at t={solution.t[-1]:.4f} s: {solution.message}")
 
-    samples = [evaluate(t, z) for t, z in zip(solution.t, solution.y.T)]
+    samples = [evaluate(t, z, derivatives=False) for t, z in zip(solution.t, solution.y.T)]
     states = solution.y[:5].T
     result = SimulationResult(
         t=solution.t,
