@@ -41,11 +41,8 @@ class MuAnalysisAhead:
                 self._pending = background.submit_first(timed_mu_analysis, self._loop, self._blocks)
             except BackgroundWorkerError:  # the worker takes no more tasks: computed here
                 self._pending = None
-
-    @property
-    def in_background(self) -> bool:
-        """Whether the worker has the analysis (else :meth:`result` computes it)."""
-        return self._pending is not None
+        #: Whether the analysis was handed to the worker (else :meth:`result` computes it).
+        self.in_background = self._pending is not None
 
     def result(self) -> tuple:
         """(the ``MuAnalysis``, the seconds it took); waits for the worker, or computes it here."""

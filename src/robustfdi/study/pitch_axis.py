@@ -320,10 +320,10 @@ def _step_mu_hinf(study: _Study):
 
     study.begin("mu_hinf", "mu analysis of the H-infinity loop (RS, NP, RP; Fig. 4a)")
     plant = study.objects["plant"]
-    beside_dk = study.steps[study.steps.index("mu_hinf") + 1:][:1] == ("dk",)
+    # collected once dksyn returns (_step_dk), so only handed on when D-K follows
     ahead = MuAnalysisAhead(lft_lower(plant.P, study.objects["hinf"].K, plant.nmeas, plant.ncon), plant.blocks,
-                            study.objects.get("background") if beside_dk else None)
-    study.objects["mu_hinf_ahead"] = ahead, ahead.in_background
+                            study.objects.get("background") if "dk" in study.steps else None)
+    study.objects["mu_hinf_ahead"] = ahead
     if ahead.in_background:
         study.progress("      in the background, beside the D-K iteration")
     else:
@@ -335,7 +335,7 @@ def _finish_mu_hinf(study: _Study, *, quietly: bool = False):
     complete the ``mu_hinf`` step; nothing if it is complete or was never begun.
     ``quietly``: on the way out of an interrupted or failed study, an error here is dropped
     (the step is then left incomplete) so that the original one goes on."""
-    ahead, deferred = study.objects.pop("mu_hinf_ahead", (None, False))
+    ahead = study.objects.pop("mu_hinf_ahead", None)
     if ahead is None:
         return
     try:
@@ -347,7 +347,7 @@ def _finish_mu_hinf(study: _Study, *, quietly: bool = False):
     study.objects["mu_hinf"] = analysis
     s = study.results["mu_hinf"] = mu_summary(analysis)
     study.done("mu_hinf", f"RS {s['RS']['upper']:.4f}, NP {s['NP']['upper']:.4f}, RP {s['RP']['upper']:.4f}",
-               seconds=seconds, label="mu analysis of the H-infinity loop" if deferred else "")
+               seconds=seconds, label="mu analysis of the H-infinity loop" if ahead.in_background else "")
 
 
 def _step_dk(study: _Study):
