@@ -308,11 +308,7 @@ def _transfer_lu(A, B, C, s, chunk=256, few=4):
     out = np.empty((s.size, n, B.shape[1]), dtype=complex)   # (s_k I - A)^-1 B
     eye = np.eye(n)
     if s.size <= few:
-        for k, sk in enumerate(s):
-            try:
-                out[k] = complex_solve(sk * eye - A, B)
-            except np.linalg.LinAlgError:
-                out[k] = np.inf
+        _solve_each(s[:, None, None] * eye - A, B, out)
         return C @ out
     for start in range(0, s.size, chunk):
         sk = s[start:start + chunk]
@@ -320,9 +316,15 @@ def _transfer_lu(A, B, C, s, chunk=256, few=4):
         try:
             out[start:start + chunk] = np.linalg.solve(pencil, np.broadcast_to(B, (sk.size,) + B.shape))
         except np.linalg.LinAlgError:   # a pole exactly on the contour: solve point by point
-            for k, matrix in enumerate(pencil):
-                try:
-                    out[start + k] = np.linalg.solve(matrix, B)
-                except np.linalg.LinAlgError:
-                    out[start + k] = np.inf
+            _solve_each(pencil, B, out[start:start + chunk])
     return C @ out
+
+
+def _solve_each(pencils, B, out):
+    """out[k] = pencils[k]^-1 B, one zgesv each (numpy's values), inf where a pencil is exactly
+    singular (a pole on the evaluation contour)."""
+    for k, matrix in enumerate(pencils):
+        try:
+            out[k] = complex_solve(matrix, B)
+        except np.linalg.LinAlgError:
+            out[k] = np.inf

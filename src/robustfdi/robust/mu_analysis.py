@@ -217,8 +217,9 @@ def _refine(curve: _Curve, w, upper, *, fraction, limit, points, xtol, max_round
 def _on_points(curve: _Curve, points, known_w, known: MuBounds | None, options) -> MuBounds:
     """The curve's bounds at ``points``: taken from ``known`` (the bounds at ``known_w``)
     where a point is one of ``known_w``, evaluated for the others.  :func:`mussv` bounds
-    each frequency by itself (its batch arrays are elementwise along the frequencies), so a
-    bound taken over is the one a new evaluation would give."""
+    each frequency by itself, so a bound taken over is that of a new evaluation up to the
+    rounding of the frequency response, which BLAS computes in a batch-size-dependent order
+    (≤ 1.5e-14 relative measured on the paper's D-K and H∞ loops; both are certified bounds)."""
     if known is None or known_w.size == 0:
         return curve.evaluate(points, options)
     order = np.argsort(known_w, kind="stable")
