@@ -271,14 +271,10 @@ def simulate(
 
         climb_rate = altitude_rate(vt, alpha, theta)
         air = (atmosphere.mach(vt, altitude), altitude, climb_rate) if wants_air_data else None
-        extra = [] if hold_altitude else [climb_rate]
         if actuator:
             surface = z[i_actuator] + fault
             derivs, y = airframe(surface)
             cmd = command(t, xc, y, air)
-            if not derivatives:
-                return None, surface, cmd, y, w_gust, altitude, throttle_now, air
-            extra.append(_rate_limited_actuator(cmd, z[i_actuator]))
         else:
             cmd = command(t, xc, airframe(tp.elevator_deg + fault)[1], air)
             for _ in range(max_loop_iter):
@@ -294,6 +290,9 @@ def simulate(
             derivs, y = airframe(surface)
         if not derivatives:
             return None, surface, cmd, y, w_gust, altitude, throttle_now, air
+        extra = [] if hold_altitude else [climb_rate]
+        if actuator:
+            extra.append(_rate_limited_actuator(cmd, z[i_actuator]))
         if integral_rate is not None:
             extra.append(integral_rate)
         dxc = controller.derivative(*controller_args(t, xc, y, air)) if controller is not None else ()
