@@ -108,7 +108,7 @@ def _finish(P, nmeas, ncon, search, gamma, solution, gamma_infeasible, rtol):
     K = control.ss(AK, BK, CK, DK, inputs=list(P.output_labels[-nmeas:]),
                    outputs=list(P.input_labels[-ncon:]), name="K")
     plant = tuple(np.asarray(M, dtype=float) for M in (P.A, P.B, P.C, P.D))     # checked finite by _prepare
-    return certify(K, plant, (AK, BK, CK, DK), nmeas, ncon, gamma, gamma_infeasible, rtol, search.tol.axis_tol,
+    return certify(K, plant, nmeas, ncon, gamma, gamma_infeasible, rtol, search.tol.axis_tol,
                    search.history)
 
 

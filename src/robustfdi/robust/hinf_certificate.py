@@ -62,7 +62,7 @@ class HinfResult:
         }
 
 
-def certify(K, plant, controller, nmeas, ncon, gamma, gamma_infeasible, rtol, axis_tol, history) -> HinfResult:
+def certify(K, plant, nmeas, ncon, gamma, gamma_infeasible, rtol, axis_tol, history) -> HinfResult:
     """Check the closed loop independently; return the result or raise VerificationError.
 
     The closed loop must be stable (poles with Re < -axis_tol max(1, |p|)) and satisfy
@@ -84,10 +84,11 @@ def certify(K, plant, controller, nmeas, ncon, gamma, gamma_infeasible, rtol, ax
     Bruinsma-Steinbuch iteration :func:`robustfdi.robust.norms.hinf_norm` decides instead.
     None of it shares code with the synthesis beyond LAPACK calls.
 
-    ``plant``: the arrays (A, B, C, D) of the continuous-time P (finite); ``controller``: those
-    of ``K`` (InputError naming a non-finite one, as :func:`robustfdi.robust.norms.lft_lower`).
+    ``plant``: the arrays (A, B, C, D) of the continuous-time P (finite); K's are checked
+    finite here (InputError naming a non-finite one, as :func:`robustfdi.robust.norms.lft_lower`).
     """
-    closed = _lft_lower(*plant, *require_finite(controller), nmeas, ncon)
+    controller = require_finite(tuple(np.asarray(M, dtype=float) for M in (K.A, K.B, K.C, K.D)))
+    closed = _lft_lower(*plant, *controller, nmeas, ncon)
     poles = eigvals(closed[0])
     abscissa = float(np.max(poles.real))
     if np.any(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles))):
