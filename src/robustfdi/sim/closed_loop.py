@@ -29,6 +29,7 @@ import control as ct
 import numpy as np
 
 from robustfdi.errors import InputError, SimulationError
+from robustfdi.sim.interconnection import connect
 from robustfdi.sim.lti import simulate_batch
 from robustfdi.sim.scenarios import Scenario
 
@@ -136,8 +137,7 @@ def controller_side(components: LoopComponents) -> ct.StateSpace:
         systems.append(_renamed(c.pilot, ["r", "q"], ["q_cmd"], "pilot"))
         outputs.append("q_cmd")
     inputs = ["r", "f_q", "n_alpha", "n_q", "n_an", *AIRFRAME_OUTPUTS]
-    return ct.interconnect(systems, inplist=inputs, outlist=outputs, inputs=inputs, outputs=outputs,
-                           name="controller_side", check_unused=False)
+    return connect(systems, inputs, outputs, name="controller_side")
 
 
 def closed_loop(components: LoopComponents) -> ct.StateSpace:
@@ -153,8 +153,7 @@ def closed_loop(components: LoopComponents) -> ct.StateSpace:
     ]
     outputs = ["q", "alpha", "an", "elevator", "u", *MEASUREMENTS, *c.residual_signals,
                *(["q_cmd"] if c.pilot is not None else [])]
-    return ct.interconnect(systems, inplist=list(EXOGENOUS), outlist=outputs, inputs=list(EXOGENOUS),
-                           outputs=outputs, name="closed_loop", check_unused=False)
+    return connect(systems, EXOGENOUS, outputs, name="closed_loop")
 
 
 def simulate_lti(sys: ct.StateSpace, dt: float, u_zoh: np.ndarray, u_foh: np.ndarray,

@@ -39,6 +39,7 @@ from robustfdi.fdi.decision import DecisionLogic
 from robustfdi.fdi.sequential import first_alarms, per_run_probability, threshold_for_rate
 from robustfdi.robust.norms import freqresp
 from robustfdi.sim.closed_loop import AIRFRAME_OUTPUTS, LoopComponents, controller_side
+from robustfdi.sim.interconnection import connect
 from robustfdi.sim.lti import BlockRecursion
 from robustfdi.sim.scenarios import PiecewiseConstant, zero_signal
 
@@ -74,8 +75,7 @@ def fdi_loop(components: LoopComponents, W_dist: ct.StateSpace, W_r: ct.StateSpa
         _named(c.airframe, ["elevator", "gust"], list(AIRFRAME_OUTPUTS), "airframe"),
     ]
     outputs = [*c.residual_signals, "u", "v"]
-    return ct.interconnect(systems, inplist=list(LOOP_INPUTS), outlist=outputs, inputs=list(LOOP_INPUTS),
-                           outputs=outputs, name="fdi_loop", check_unused=False)
+    return connect(systems, LOOP_INPUTS, outputs, name="fdi_loop")
 
 
 def uncertainty_maps(components: LoopComponents, W_r: ct.StateSpace, *,

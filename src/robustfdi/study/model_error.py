@@ -42,6 +42,7 @@ import numpy as np
 
 from robustfdi.errors import InputError, VerificationError
 from robustfdi.sim.closed_loop import EXOGENOUS, controller_side, simulate_lti
+from robustfdi.sim.interconnection import connect
 
 #: The inputs by which the model error enters the linear loop: the four state equations
 #: (units of VT' ft/s², alpha' rad/s, theta' rad/s, q' rad/s²) and the an output (g).
@@ -125,8 +126,7 @@ def loop_with_model_error(components) -> ct.StateSpace:
                airframe]
     inputs = [*EXOGENOUS, *_ERROR_INPUTS]
     outputs = [*_LOOP_OUTPUTS, *components.residual_signals]
-    return ct.interconnect(systems, inplist=inputs, outlist=outputs, inputs=inputs, outputs=outputs,
-                           name="loop_with_model_error", check_unused=False)
+    return connect(systems, inputs, outputs, name="loop_with_model_error")
 
 
 def _gravity(g, vt, alpha, theta):
