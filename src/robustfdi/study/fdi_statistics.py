@@ -144,7 +144,7 @@ def guaranteed_sizes(setup, logic, faults_scenario, n_noise_runs: int):
 
 def plot_roc(roc: dict, faults, path) -> Path:
     """Detection rate and median delay against the false-alarm rate (one curve per fault)."""
-    figure, axes = figs.new_figure(1, 2, height=3.4, width=9.0)
+    figure, axes = figs.new_figure(1, 2, height=3.4, width=9.0, margins=figs.SINGLE_COLUMN_MARGINS, column_gap=0.9)
     far = np.asarray(roc["false_alarm_rate"])
     for name in faults:
         axes[0, 0].plot(far, roc[name]["detection_rate"], "o-", label=name)

@@ -42,10 +42,11 @@ SINGLE_COLUMN_MARGINS = (1.0, 0.2, 0.55, 0.4, 0.85)
 
 
 def new_figure(rows: int = 1, cols: int = 1, *, height: float = 3.6, width: float = 7.0, margins=None,
-               suptitle: bool = False):
+               suptitle: bool = False, column_gap: float = 0.0):
     """A ``rows`` x ``cols`` figure (``height`` inches per row).  ``margins`` (inches, as
-    :data:`SINGLE_COLUMN_MARGINS`) fixes the subplot positions; None: constrained layout.
-    ``suptitle``: leave 0.3 in more above for a figure title."""
+    :data:`SINGLE_COLUMN_MARGINS`) fixes the subplot positions, with ``column_gap`` inches
+    between columns; None: constrained layout.  ``suptitle``: leave 0.3 in more above for
+    a figure title."""
     figure = Figure(figsize=(width, height * rows), dpi=_DPI, layout=None if margins else "constrained")
     FigureCanvasAgg(figure)
     axes = figure.subplots(rows, cols, squeeze=False)
@@ -53,9 +54,10 @@ def new_figure(rows: int = 1, cols: int = 1, *, height: float = 3.6, width: floa
         left, right, bottom, top, between = margins
         total = height * rows
         top += 0.3 if suptitle else 0.0
-        panel = (total - bottom - top - between * (rows - 1)) / rows
+        panel_height = (total - bottom - top - between * (rows - 1)) / rows
+        panel_width = (width - left - right - column_gap * (cols - 1)) / cols
         figure.subplots_adjust(left=left / width, right=1.0 - right / width, bottom=bottom / total,
-                               top=1.0 - top / total, hspace=between / panel)
+                               top=1.0 - top / total, hspace=between / panel_height, wspace=column_gap / panel_width)
     return figure, axes
 
 
