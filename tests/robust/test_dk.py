@@ -237,3 +237,33 @@ def test_suboptimal_gamma_factor(distillation):
     assert first.gamma <= 1.05 * 1.1803 * (1 + 1e-3) and first.gamma > 1.1803
     assert first.mu_upper <= first.gamma * (1 + 1e-6)
     assert result.iterations[1].mu_upper < first.mu_upper
+
+
+def test_on_candidate_sees_the_iterate_about_to_be_verified(distillation):
+    seen = []
+    result = dksyn(distillation, 2, 2, BLOCKS, w=GRID, max_dscale_order=1, max_iter=3, on_candidate=seen.append)
+    assert len(seen) == 1 and seen[0].K is result.K
+    assert seen[0].mu_upper == min(r.mu_upper for r in result.iterations)
+
+
+def test_on_candidate_sees_the_next_iterate_when_verification_fails(distillation, monkeypatch):
+    """The best grid iterate fails its dense-grid analysis: the caller hears of the next best
+    before it is verified, and that one is returned."""
+    import robustfdi.robust.dk as dk_module
+    from robustfdi.errors import VerificationError
+
+    seen, analysed = [], []
+    real_analysis = dk_module.mu_analysis
+
+    def failing_first(*args, **kwargs):
+        analysed.append(len(seen))
+        if len(analysed) == 1:
+            raise VerificationError("dense grid: test failure")
+        return real_analysis(*args, **kwargs)
+
+    monkeypatch.setattr(dk_module, "mu_analysis", failing_first)
+    result = dksyn(distillation, 2, 2, BLOCKS, w=GRID, max_dscale_order=1, max_iter=3, on_candidate=seen.append)
+    assert analysed == [1, 2]  # each analysis comes after its candidate was announced
+    ranked = sorted(result.iterations, key=lambda r: r.mu_upper)
+    assert [r.iteration for r in seen] == [r.iteration for r in ranked[:2]]
+    assert result.K is seen[1].K and "dense-grid analysis failed" in result.stop_reason

@@ -349,7 +349,7 @@ def dksyn(P: control.StateSpace, nmeas: int, ncon: int, blocks, *, max_iter: int
           hinf_rtol: float = 1e-3, hinf_tolerances=None, hinf_backoff=(10.0, 100.0),
           patience: int = 2, weight_exponent: float = 2.0,
           order_rtol: float = 1e-4, curvature_step: float = 0.05, progress=None,
-          fit_options: dict | None = None, initial_dscales=None) -> DKResult:
+          fit_options: dict | None = None, initial_dscales=None, on_candidate=None) -> DKResult:
     """μ-synthesis by D-K iteration for full complex block structures.
 
     Parameters
@@ -388,6 +388,10 @@ def dksyn(P: control.StateSpace, nmeas: int, ncon: int, blocks, *, max_iter: int
     curvature_step : step in ln d_i of the finite differences that give the fit weights'
         curvature factor (see ``_d_step``).
     progress : callable receiving each finished :class:`DKIteration`.
+    on_candidate : callable receiving each iterate about to be verified on the dense grid
+        (best first; the next one only if the previous failed), before its analysis: a
+        caller can start work that needs only the controller meanwhile (the study flies its
+        nonlinear runs), and must drop it if the returned ``K`` is not that iterate's.
     fit_options : extra keyword arguments for ``dscale.select_magnitude_fit``; the
         default ``starts`` is 2 here (not 7): each fit is also warm-started from the
         previous iteration's fit of the same order; measured with 2 and 7: the paper's
@@ -481,6 +485,8 @@ def dksyn(P: control.StateSpace, nmeas: int, ncon: int, blocks, *, max_iter: int
     # certified is passed over for the next best (said in stop_reason), never reported
     failures = []
     for candidate in sorted(records, key=lambda r: r.mu_upper):
+        if on_candidate is not None:
+            on_candidate(candidate)
         try:
             analysis = mu_analysis(lft_lower(P, candidate.K, nmeas, ncon), blocks)
         except RobustFDIError as exc:

@@ -85,6 +85,11 @@ class NonlinearRuns:
         except BackgroundWorkerError:  # the worker takes no more tasks: fly them here
             self.discard()
 
+    @property
+    def controller(self) -> ct.StateSpace:
+        """The controller the runs fly."""
+        return self._components.controller
+
     def run(self, name: str):
         """The run of scenario ``name`` (a ``sim.Run`` with its ``simulation``)."""
         pending = self._pending.pop(name, None)

@@ -369,7 +369,7 @@ def _step_dk(study: _Study):
 
     dk = dksyn(plant.P, plant.nmeas, plant.ncon, blocks, max_iter=settings["max_iter"],
                max_dscale_order=settings["max_dscale_order"], tol=settings["tol"], patience=settings["patience"],
-               w=w, progress=on_iteration)
+               w=w, progress=on_iteration, on_candidate=lambda candidate: _start_nonlinear_runs(study, candidate.K))
     _finish_mu_hinf(study)  # computed in the background meanwhile
     study.objects.update(dk=dk, w_dk=w)
     study.results["dk"] = {"table": [r.to_dict() for r in dk.iterations], "mu_peak": dk.mu_peak,
@@ -382,7 +382,7 @@ def _step_dk(study: _Study):
     if dk.interrupted:
         study.save()
         raise KeyboardInterrupt
-    _start_nonlinear_runs(study)  # before this step's figures: the worker flies first, then draws
+    _start_nonlinear_runs(study, dk.K)  # if the verified iterate is not the one flying (before this step's figures)
     analysis = dk.analysis  # the dense-grid analysis that verified dk.mu_peak
     study.results["mu_dk"] = mu_summary(analysis)
     study.figures["fig4"] = (_figure_mu([("(a) H-infinity controller", study.objects["mu_hinf"]),
@@ -445,11 +445,14 @@ def study_filters(plant, preset: dict, airframe=None) -> tuple[dict, str, object
     return {"noise_optimal": optimal, "augmented": designed.augmented, "four_state": designed.four_state}, main, model
 
 
-def _start_nonlinear_runs(study: _Study):
-    """With a background worker, once the D-K controller exists: design the detection
-    filters now (the fdi step reports them) and hand the scenario stage's nonlinear runs
-    (the check's and the diagnosis's, :mod:`robustfdi.study.nonlinear_runs`) to the worker,
-    which flies them while this process reduces the controller and runs the linear scenarios."""
+def _start_nonlinear_runs(study: _Study, K):
+    """With a background worker, once the D-K controller ``K`` is known (the iterate D-K
+    verifies, while it does): design the detection filters now (the fdi step reports them)
+    and hand the scenario stage's nonlinear runs (the check's and the diagnosis's,
+    :mod:`robustfdi.study.nonlinear_runs`) to the worker, which flies them while this
+    process verifies D-K, reduces the controller and runs the linear scenarios.  Runs of
+    another controller (an iterate that failed its verification) are dropped first;
+    runs of ``K`` already handed over are kept."""
     from robustfdi.sim.scenarios import scenarios_from_preset
     from robustfdi.study.evaluation import loop_components, noise_std
     from robustfdi.study.nonlinear_deviation import scaled_scenario
@@ -458,12 +461,18 @@ def _start_nonlinear_runs(study: _Study):
     worker = study.objects.get("background")
     if worker is None or "scenarios" not in study.steps or study.objects["trim_point"] is None:
         return
+    flying = study.objects.get("nonlinear_runs")
+    if flying is not None:
+        if flying.controller is K:
+            return
+        flying.discard()
     plant = study.objects["plant"]
-    designed = study.objects["designed_filters"] = study_filters(plant, study.preset, study.objects["airframe"])
-    filters, main, _ = designed
+    if "designed_filters" not in study.objects:
+        study.objects["designed_filters"] = study_filters(plant, study.preset, study.objects["airframe"])
+    filters, main, _ = study.objects["designed_filters"]
     faults = scenarios_from_preset(study.preset["scenario"], noise_std(plant))["faults"]
     study.objects["nonlinear_runs"] = NonlinearRuns(
-        loop_components(plant, study.objects["dk"].K, filters[main]), plant.trim_point,
+        loop_components(plant, K, filters[main]), plant.trim_point,
         {"faults": faults, "faults_scaled": scaled_scenario(faults)}, worker)
 
 
