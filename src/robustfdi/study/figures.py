@@ -22,6 +22,7 @@ import inspect
 import pickle
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -49,7 +50,11 @@ def new_figure(rows: int = 1, cols: int = 1, *, height: float = 3.6, width: floa
     a figure title."""
     figure = Figure(figsize=(width, height * rows), dpi=_DPI, layout=None if margins else "constrained")
     FigureCanvasAgg(figure)
-    axes = figure.subplots(rows, cols, squeeze=False)
+    # Titles at the axes' top (axes.titley 1, read when an Axes is made): matplotlib's automatic
+    # placement, which would lift a title over decorations at the top (none here: tick labels
+    # and x labels are below), measures every tick label of both axes at each draw.
+    with matplotlib.rc_context({"axes.titley": 1.0}):
+        axes = figure.subplots(rows, cols, squeeze=False)
     if margins:
         left, right, bottom, top, between = margins
         total = height * rows
