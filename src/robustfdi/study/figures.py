@@ -20,12 +20,14 @@ import functools
 import importlib
 import inspect
 import pickle
+import re
 from pathlib import Path
 
 import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import Formatter, LogFormatterSciNotation
 
 from robustfdi.errors import BackgroundWorkerError
 
@@ -66,10 +68,50 @@ def new_figure(rows: int = 1, cols: int = 1, *, height: float = 3.6, width: floa
     return figure, axes
 
 
+class _PlainPowersOfTen(Formatter):
+    """A log axis's tick labels (``LogFormatterSciNotation``'s, which writes them as mathtext,
+    ``$\\mathdefault{2\\times10^{-1}}$``) as plain text with Unicode superscripts, ``2×10⁻¹``:
+    the same labels without a mathtext parse each (0.25 s for the first in a process, then
+    about 6 ms a label); a label of another form is passed on as it is."""
+
+    _POWER = re.compile(r"10\^\{(-?\d+)\}")
+    _SUPERSCRIPTS = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
+
+    def __init__(self, mathtext: LogFormatterSciNotation):
+        self._mathtext = mathtext
+
+    def set_axis(self, axis):
+        super().set_axis(axis)
+        self._mathtext.set_axis(axis)
+
+    def set_locs(self, locs):
+        self._mathtext.set_locs(locs)
+
+    def __call__(self, x, pos=None):
+        label = self._mathtext(x, pos)
+        if not (label.startswith("$\\mathdefault{") and label.endswith("}$")):
+            return label
+        plain = self._POWER.sub(lambda m: "10" + m.group(1).translate(self._SUPERSCRIPTS),
+                                label[len("$\\mathdefault{"):-2].replace("\\times", "\u00d7")).replace("-", "\u2212")
+        return label if any(c in plain for c in "\\{}^$") else plain
+
+
+def _plain_log_labels(figure: Figure) -> None:
+    """Tick labels of every log axis of ``figure`` as :class:`_PlainPowersOfTen`."""
+    for ax in figure.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            for formatter, setter in ((axis.get_major_formatter(), axis.set_major_formatter),
+                                      (axis.get_minor_formatter(), axis.set_minor_formatter)):
+                if type(formatter) is LogFormatterSciNotation:
+                    setter(_PlainPowersOfTen(formatter))
+
+
 def save_figure(figure: Figure, path: Path) -> Path:
-    """Write ``figure`` as a PNG at ``path`` (in the background inside :class:`BackgroundFigures`)."""
+    """Write ``figure`` as a PNG at ``path`` (in the background inside :class:`BackgroundFigures`),
+    log-axis tick labels as plain text (:class:`_PlainPowersOfTen`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _plain_log_labels(figure)
     renderer = _RENDERER.get()
     if renderer is None or not renderer.submit(figure, path):
         figure.savefig(path, format="png")
