@@ -1,7 +1,5 @@
 """``python -m robustfdi``: the same command line as the ``robustfdi`` script."""
 
-import sys
+from robustfdi.cli import run
 
-from robustfdi.cli import main
-
-sys.exit(main())
+run()

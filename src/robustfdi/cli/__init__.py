@@ -8,6 +8,7 @@ dispatches and turns robustfdi errors into a clear message and exit status 2.
 from __future__ import annotations
 
 import argparse
+import atexit
 import importlib
 import os
 import sys
@@ -95,5 +96,26 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def run() -> None:
+    """The ``robustfdi`` command (console script and ``python -m robustfdi``): :func:`main`,
+    then the process ends without tearing the interpreter down.
+
+    Once a command has returned, its files are written and closed and its workers
+    stopped; what normal interpreter exit adds is freeing every object of the ~1500
+    modules a study imports (matplotlib, SciPy, python-control): 0.3-0.6 s of wall time
+    before the prompt returns, measured on the 2-core machine.  So the exit handlers run
+    (``atexit``, as at a normal exit), the standard streams are flushed and the process
+    exits with the command's status.  An exception :func:`main` does not turn into a status
+    (a bug's traceback, ``SystemExit`` from ``--help``) takes the normal way out."""
+    code = main()
+    atexit._run_exitfuncs()  # noqa: SLF001  (what a normal exit runs first; no public equivalent)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more can be said on it
+            pass
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()
