@@ -12,6 +12,8 @@ finished).
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import sys
 
 
@@ -59,10 +61,25 @@ def _progress(args):
     return lambda message: print(message, file=sys.stderr, flush=True)
 
 
+@contextlib.contextmanager
+def _imports_frozen():
+    """Inside, every object alive on entry sits in the collector's permanent generation
+    (:func:`gc.freeze`; back on exit, for a caller of ``main`` in its own process): entered
+    once the study's modules are imported, whose ~1500 modules hold objects that live until
+    the process ends and that each full collection of the run would traverse again (three
+    took 0.23-0.41 s in all, measured; 0.08-0.23 s frozen), as would the forked worker's."""
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
 def _run_reproduce(args) -> int:
     from robustfdi.study.pitch_axis import run_study
 
-    result = run_study(args.preset, args.out, progress=_progress(args), **_study_options(args))
+    with _imports_frozen():
+        result = run_study(args.preset, args.out, progress=_progress(args), **_study_options(args))
     print(summary_table(result.results))
     print(f"\nwrote {len(result.files)} files to {result.out_dir}/ (open report.html)")
     return 1 if args.strict and not result.all_checks_passed else 0
@@ -71,7 +88,9 @@ def _run_reproduce(args) -> int:
 def _run_design(args) -> int:
     from robustfdi.study.pitch_axis import run_study
 
-    result = run_study(args.preset, args.out, progress=_progress(args), simulate=False, **_study_options(args))
+    with _imports_frozen():
+        result = run_study(args.preset, args.out, progress=_progress(args), simulate=False,
+                           **_study_options(args))
     print(summary_table(result.results))
     print(f"\nwrote {len(result.files)} files to {result.out_dir}/ (controller.json, filter.json, report.html)")
     return 0
