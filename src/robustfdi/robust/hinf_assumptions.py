@@ -20,7 +20,7 @@ import control
 import numpy as np
 
 from robustfdi.errors import DetectabilityError, InputError, RankConditionError, StabilizabilityError
-from robustfdi.robust.hinf_lapack import eigvals, singular_values, svd
+from robustfdi.robust.hinf_lapack import eigvals, frobenius_bound, singular_values, svd
 
 __all__ = ["partition_plant", "check_assumptions"]
 
@@ -54,7 +54,7 @@ def _uncontrollable_modes(A, B, eigenvalues, rank_tol):
     if not eigenvalues:
         return []
     n = A.shape[0]
-    AB = np.hstack([A, B])
+    AB = np.concatenate((A, B), axis=1)
     # ||[A, B]||_2 <= ||[A, B]||_F: a pencil whose smallest singular value clears
     # rank_tol max(1, ||[A, B]||_F) is controllable at lambda whatever the 2-norm, which
     # is then only computed (numpy's SVD without vectors) for a pencil below that bound
@@ -63,7 +63,8 @@ def _uncontrollable_modes(A, B, eigenvalues, rank_tol):
     uncontrollable = []
     for lam in eigenvalues:
         pencil = AB.astype(complex) if lam.imag else AB.copy()   # a real mode's pencil in real arithmetic
-        pencil[np.arange(n), np.arange(n)] -= lam if lam.imag else lam.real
+        # the diagonal of the A part, as a strided view of the fresh (C-ordered) copy
+        pencil.reshape(-1)[:n * (n + B.shape[1] + 1):n + B.shape[1] + 1] -= lam if lam.imag else lam.real
         smallest = singular_values(pencil)[-1]
         if smallest > rank_tol * frobenius_scale:
             continue
@@ -75,11 +76,13 @@ def _uncontrollable_modes(A, B, eigenvalues, rank_tol):
 
 
 def _unstable(eigenvalues, axis_tol):
-    return [lam for lam in eigenvalues if lam.real >= -axis_tol * max(1.0, abs(lam))]
+    """The eigenvalues (numpy scalars, in order) with Re lambda >= -axis_tol max(1, |lambda|)."""
+    return list(eigenvalues[eigenvalues.real >= -axis_tol * np.maximum(1.0, np.abs(eigenvalues))])
 
 
 def _on_axis(eigenvalues, axis_tol):
-    return [lam for lam in eigenvalues if abs(lam.real) <= axis_tol * max(1.0, abs(lam))]
+    """The eigenvalues (numpy scalars, in order) with |Re lambda| <= axis_tol max(1, |lambda|)."""
+    return list(eigenvalues[np.abs(eigenvalues.real) <= axis_tol * np.maximum(1.0, np.abs(eigenvalues))])
 
 
 def check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, rank_tol, axis_tol):
@@ -87,20 +90,33 @@ def check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, rank_tol, axis_tol):
     return the SVDs ``(U, s, Vt)`` of D12 and of D21 it computed (for
     :func:`robustfdi.robust.hinf_normalization.normalize`)."""
     eig_A = eigvals(A)
-    for lam in _uncontrollable_modes(A, B2, _unstable(eig_A, axis_tol), rank_tol):
+    unstable = _unstable(eig_A, axis_tol)
+    for lam in _uncontrollable_modes(A, B2, unstable, rank_tol):
         raise StabilizabilityError(f"(A, B2) is not stabilizable: mode {_format_mode(lam)} is uncontrollable")
-    for lam in _uncontrollable_modes(A.T, C2.T, _unstable(eig_A, axis_tol), rank_tol):
+    for lam in _uncontrollable_modes(A.T, C2.T, unstable, rank_tol):
         raise DetectabilityError(f"(C2, A) is not detectable: mode {_format_mode(lam)} is unobservable")
     D = np.zeros((D11.shape[0] + D21.shape[0], D11.shape[1] + D12.shape[1]))
     D[:D11.shape[0], :D11.shape[1]], D[:D11.shape[0], D11.shape[1]:], D[D11.shape[0]:, :D11.shape[1]] = D11, D12, D21
-    d_scale = max(1.0, float(singular_values(D)[0]))
+    # the rank tests against rank_tol d_scale, d_scale = max(1, ||D||_2): a smallest singular
+    # value above rank_tol max(1, frobenius_bound(D)) passes whatever ||D||_2, which is then
+    # only computed (its SVD) for a value below that bound
+    d_bound = max(1.0, frobenius_bound(D))
+    d_scale = []
+
+    def below_scale(smallest):
+        if smallest > rank_tol * d_bound:
+            return False
+        if not d_scale:
+            d_scale.append(max(1.0, float(singular_values(D)[0])))
+        return smallest <= rank_tol * d_scale[0]
+
     U12, s12, V12t = svd(D12)
-    if D12.shape[0] < D12.shape[1] or (s12.size and s12[-1] <= rank_tol * d_scale):
+    if D12.shape[0] < D12.shape[1] or (s12.size and below_scale(s12[-1])):
         raise RankConditionError(
             f"D12 ({D12.shape[0]}x{D12.shape[1]}) does not have full column rank: "
             f"smallest singular value {s12[-1] if s12.size else 0.0:.3g}")
     U21, s21, V21 = svd(D21)
-    if D21.shape[1] < D21.shape[0] or (s21.size and s21[-1] <= rank_tol * d_scale):
+    if D21.shape[1] < D21.shape[0] or (s21.size and below_scale(s21[-1])):
         raise RankConditionError(
             f"D21 ({D21.shape[0]}x{D21.shape[1]}) does not have full row rank: "
             f"smallest singular value {s21[-1] if s21.size else 0.0:.3g}")

@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg.lapack import dgeev, dgesdd, dgesdd_lwork, dgesv, dsyevd, zgesdd, zgesdd_lwork, zgesv
 
-__all__ = ["solve", "complex_solve", "eigvals", "eigvalsh", "eigh", "singular_values", "svd", "condition_number"]
+__all__ = ["solve", "complex_solve", "eigvals", "eigvalsh", "eigh", "singular_values", "svd", "condition_number",
+           "frobenius_bound", "exceeds_norm"]
 
 
 def _finite(M):
@@ -66,7 +67,7 @@ def singular_values(M):
         return np.zeros(0)
     if not _finite(M):
         raise np.linalg.LinAlgError("SVD did not converge")
-    kind = "z" if np.iscomplexobj(M) else "d"
+    kind = "z" if M.dtype.kind == "c" else "d"
     routine = zgesdd if kind == "z" else dgesdd
     _, s, _, info = routine(M, compute_uv=0, lwork=_workspace(kind, *M.shape, 0))
     if info > 0:
@@ -89,9 +90,38 @@ def svd(M):
 
 def condition_number(M):
     """2-norm condition number s_max / s_min of the nonempty square M as ``np.linalg.cond(M)``
-    forms it (inf where s_min is 0)."""
+    forms it (inf where s_min is 0).
+
+    A finite 1 x 1 M (the loop of a single-input controller) has the one singular value |m|,
+    so the value is 1, or inf for m = 0, without the SVD; a non-finite one goes to the SVD,
+    which raises as numpy's does."""
+    if M.shape == (1, 1):
+        magnitude = abs(M[0, 0])
+        if magnitude < np.inf:
+            return 1.0 if magnitude > 0 else float("inf")
     s = singular_values(M)
     return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+
+
+def frobenius_bound(M, margin=1e-12):
+    """||M||_F (1 + margin): at least the largest of :func:`singular_values` (0 for an empty M).
+
+    ||M||_2 <= ||M||_F, and the computed largest singular value and sum of squares lie within
+    a few hundred eps of the exact ones for the matrices here (sizes below ~100), far inside
+    ``margin`` (1e-12): a number above the bound exceeds the SVD's value, so a test
+    ``x > ||M||_2`` that x passes against the bound needs no SVD and has the SVD's verdict."""
+    if M.size == 0:
+        return 0.0
+    squares = M.real * M.real + M.imag * M.imag if M.dtype.kind == "c" else M * M
+    return float(np.sqrt(np.add.reduce(squares, axis=None))) * (1.0 + margin)
+
+
+def exceeds_norm(value, M):
+    """``value > ||M||_2`` (the largest of :func:`singular_values`, 0 for an empty M), the SVD's
+    verdict to the bit; the SVD only where :func:`frobenius_bound` does not settle it."""
+    if M.size == 0:
+        return value > 0.0
+    return value > frobenius_bound(M) or value > singular_values(M)[0]
 
 
 def eigvals(A):

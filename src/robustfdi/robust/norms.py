@@ -21,7 +21,7 @@ import control
 import numpy as np
 
 from robustfdi.errors import ConvergenceError, InputError
-from robustfdi.robust.hinf_lapack import complex_solve, condition_number, eigvals, singular_values, solve
+from robustfdi.robust.hinf_lapack import complex_solve, condition_number, eigvals, exceeds_norm, singular_values, solve
 from robustfdi.robust.frequency_response import (  # noqa: F401  (freqresp: re-exported)
     balanced_realization as _balanced,
     estimated_response,
@@ -38,11 +38,16 @@ __all__ = ["freqresp", "hinf_norm", "linf_norm", "cross_checked_hinf_norm", "cro
            "lft_lower_response"]
 
 
+def _lu_responses(A, B, C, D, w) -> np.ndarray:
+    """D + C (jw I - A)^-1 B at each w by LU solves, shape (len(w), ny, nu)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return D + strictly_proper_response(A, B, C, 1j * np.asarray(w, dtype=float), "lu", 0.0)
+
+
 def _max_singular_values(A, B, C, D, w, few=4) -> np.ndarray:
     """sigma_max(D + C (jw I - A)^-1 B) at each w, by LU solves (up to ``few`` points, one
     SVD call each: numpy's batched values without its overhead)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        G = D + strictly_proper_response(A, B, C, 1j * np.asarray(w, dtype=float), "lu", 0.0)
+    G = _lu_responses(A, B, C, D, w)
     if G.shape[0] <= few:
         return _largest_singular_values(G)
     return np.linalg.svd(G, compute_uv=False)[:, 0]
@@ -80,9 +85,12 @@ def _starting_frequencies(poles: np.ndarray) -> np.ndarray:
 def _hamiltonian_eigenvalues(A, B, C, D, gamma):
     """Eigenvalues of the Hamiltonian of :func:`_imaginary_axis_frequencies` at gamma."""
     n, nu, ny = A.shape[0], B.shape[1], C.shape[0]
-    R = D.T @ D - gamma**2 * np.eye(nu)
-    S = D @ D.T - gamma**2 * np.eye(ny)
-    Rinv_DtC_Bt = solve(R, np.hstack([D.T @ C, B.T]))     # [R^-1 D'C, R^-1 B'] (dgesv: numpy's values)
+    # D'D - gamma^2 I and D D' - gamma^2 I by a diagonal update in place (the same numbers:
+    # the identity's zeros subtract 0 off the diagonal)
+    R, S = D.T @ D, D @ D.T
+    R.flat[::nu + 1] -= gamma**2
+    S.flat[::ny + 1] -= gamma**2
+    Rinv_DtC_Bt = solve(R, np.concatenate((D.T @ C, B.T), axis=1))     # [R^-1 D'C, R^-1 B'] (dgesv: numpy's values)
     F = A - B @ Rinv_DtC_Bt[:, :n]
     # assembled in place: np.block costs a sizeable part of the eigenvalues at n = 26
     H = np.empty((2 * n, 2 * n))
@@ -114,13 +122,38 @@ def _imaginary_axis_frequencies(A, B, C, D, gamma, axis_tol, spectrum=None):
     eig = _hamiltonian_eigenvalues(A, B, C, D, gamma)
     if spectrum is not None:
         spectrum.append(eig)
+    return _axis_crossings(eig, axis_tol)
+
+
+def _axis_crossings(eig, axis_tol):
+    """|Im lambda| (sorted, unique) of the eigenvalues of a Hamiltonian spectrum that
+    :func:`_imaginary_axis_frequencies` counts as on the axis."""
     on_axis = np.abs(eig.real) <= axis_tol * np.maximum(1.0, np.abs(eig))
+    if not np.logical_or.reduce(on_axis) and _mirrors_found(eig):
+        return np.zeros(0)
     distance = np.abs(eig[None, :] + eig.conj()[:, None])    # |lambda_j - (-conj(lambda_i))|
     np.fill_diagonal(distance, np.inf)
     candidates = on_axis | (distance.min(axis=1) > np.abs(eig.real))      # or the mirror is missing
     if not np.logical_or.reduce(candidates):
         return np.zeros(0)          # np.unique's value on no candidate, without its cost
     return np.unique(np.abs(eig[candidates].imag))
+
+
+def _mirrors_found(eig) -> bool:
+    """Whether every eigenvalue (none with Re = 0) has, in the other half-plane, an eigenvalue
+    closer than |Re lambda| to its mirror image -conj(lambda).
+
+    The nearest mirror candidate over the other half-plane only is at least the nearest over
+    all other eigenvalues, so where this holds no eigenvalue is a candidate of
+    :func:`_imaginary_axis_frequencies` by a missing mirror (the same verdict as its full
+    matrix, from a quarter of it); where it fails the full matrix decides."""
+    left = eig.real < 0.0
+    stable, rest = eig[left], eig[~left]
+    if stable.size == 0 or rest.size == 0:
+        return False
+    distance = np.abs(rest[:, None] + stable.conj()[None, :])
+    return bool(np.logical_and.reduce(np.minimum.reduce(distance, axis=0) < np.abs(stable.real))
+                and np.logical_and.reduce(np.minimum.reduce(distance, axis=1) < np.abs(rest.real)))
 
 
 def linf_norm(sys, *, rtol: float = 1e-8, axis_tol: float = 1e-7, max_iter: int = 100,
@@ -477,15 +510,17 @@ def _checked_peak(Ab, Bb, Cb, D, value, w0, *, rtol, axis_tol, agree_tol, near_a
     frequency; on a well-placed claim the check costs one Hamiltonian eigenvalue problem
     and a few LU solves.
     """
-    # sigma_max(D) as np.linalg.norm(D, 2) forms it, without its dispatch
-    sigma_d = float(singular_values(D)[0]) if D.size else 0.0
-    if not (np.isfinite(w0) and np.isfinite(value)) or value <= sigma_d:
+    # value > sigma_max(D) (np.linalg.norm(D, 2)'s value; its SVD only where ||D||_F does not settle it)
+    if not (np.isfinite(w0) and np.isfinite(value)) or not exceeds_norm(value, D):
         return None
-    starts = np.array([w0, 0.0])
-    sigmas = _max_singular_values(Ab, Bb, Cb, D, starts)
-    if not abs(sigmas[0] - value) <= agree_tol * value:
+    at_w0, at_zero = _lu_responses(Ab, Bb, Cb, D, [w0, 0.0])
+    start, start_w = float(singular_values(at_w0)[0]) if at_w0.size else 0.0, float(w0)
+    if not abs(start - value) <= agree_tol * value:
         return None
-    start, start_w = float(np.max(sigmas)), float(starts[np.argmax(sigmas)])
+    if not exceeds_norm(start, at_zero):       # sigma_max(G(0)) may be the larger (rarely: its SVD)
+        zero = float(singular_values(at_zero)[0])
+        if zero > start:
+            start, start_w = zero, 0.0
     spectrum = []
     peak, peak_w = _bruinsma_steinbuch(Ab, Bb, Cb, D, start, start_w, rtol, axis_tol, 100, spectrum)
     if peak > start * (1.0 + agree_tol):
