@@ -1,5 +1,7 @@
 """The shortcuts of the H-infinity certificate and assumptions against their numpy references.
 
+* ``identity_minus`` and ``identity_plus`` (I without forming it) give numpy's numbers, signs of
+  zeros included;
 * ``condition_number`` of a 1 x 1 matrix (no SVD) and ``exceeds_norm`` (the SVD only where
   ||M||_F does not settle ``value > ||M||_2``) give numpy's verdicts and values to the bit;
 * ``norms._axis_crossings`` (the mirror test on the two half-planes first) gives the crossings
@@ -15,7 +17,7 @@ from hypothesis import given, settings, strategies as st
 
 from robustfdi.robust import norms
 from robustfdi.robust.frequency_response import balanced_realization
-from robustfdi.robust.hinf_lapack import condition_number, exceeds_norm, frobenius_bound
+from robustfdi.robust.hinf_lapack import condition_number, exceeds_norm, frobenius_bound, identity_minus, identity_plus
 
 
 @settings(max_examples=60, deadline=None)
@@ -117,3 +119,26 @@ def test_checked_peak_starts_from_the_larger_lu_value(seed, n, m, p, claim_at_ze
     assert result[0] >= start
     if result[0] == start:
         assert result[1] == (0.0 if sigmas[1] > sigmas[0] else w0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(0, 6), stack=st.integers(0, 3), complex_entries=st.booleans(),
+       scale=st.sampled_from([1.0, 2.9, 1e-300, 1e300]))
+def test_identity_shifts_are_numpys_to_the_sign_of_zero(seed, n, stack, complex_entries, scale):
+    """identity_minus(M, scale) = scale I - M and identity_plus(M) = I + M as numpy forms them,
+    on matrices with zeros of both signs (compared bit by bit, signs of zeros included)."""
+    rng = np.random.default_rng(seed)
+    shape = ((stack,) if stack else ()) + (n, n)
+    M = rng.standard_normal(shape) * (rng.random(shape) < 0.6)
+    M[rng.random(shape) < 0.2] = -0.0
+    if complex_entries:
+        M = M + 1j * (rng.standard_normal(shape) * (rng.random(shape) < 0.5))
+
+    def same_bits(a, b):
+        return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(
+            a.view(np.float64 if a.dtype == float else np.complex128).view(np.uint64),
+            b.view(np.float64 if b.dtype == float else np.complex128).view(np.uint64))
+
+    assert same_bits(identity_minus(M, scale), scale * np.eye(n) - M)
+    assert same_bits(identity_minus(M), np.eye(n) - M)
+    assert same_bits(identity_plus(M), np.eye(n) + M)

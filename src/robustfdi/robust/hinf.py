@@ -105,8 +105,9 @@ def _prepare(P, nmeas, ncon, tolerances, max_iter):
 
 def _finish(P, nmeas, ncon, search, gamma, solution, gamma_infeasible, rtol):
     AK, BK, CK, DK = restore_controller(search.p, *central_controller(search.p, gamma, *solution))
-    K = control.ss(AK, BK, CK, DK, inputs=list(P.output_labels[-nmeas:]),
-                   outputs=list(P.input_labels[-ncon:]), name="K")
+    # control.ss(A, B, C, D, ...) is this constructor call, after its dispatch on the arguments
+    K = control.StateSpace(AK, BK, CK, DK, inputs=list(P.output_labels[-nmeas:]),
+                           outputs=list(P.input_labels[-ncon:]), name="K")
     plant = tuple(np.asarray(M, dtype=float) for M in (P.A, P.B, P.C, P.D))     # checked finite by _prepare
     return certify(K, plant, nmeas, ncon, gamma, gamma_infeasible, rtol, search.tol.axis_tol,
                    search.history)

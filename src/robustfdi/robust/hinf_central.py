@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robustfdi.robust.hinf_lapack import solve
+from robustfdi.robust.hinf_lapack import identity_minus, solve
 from robustfdi.robust.hinf_normalization import NormalizedPlant
 
 __all__ = ["central_controller"]
@@ -34,10 +34,10 @@ def central_controller(p: NormalizedPlant, gamma, X, Y, R, Rt, _rho):
     D1112 = p.D11[:p1 - m2, m1 - p2:]
     D1121 = p.D11[p1 - m2:, :m1 - p2]
     D1122 = p.D11[p1 - m2:, m1 - p2:]
-    gram = gamma**2 * np.eye(p1 - m2) - D1111 @ D1111.T
+    gram = identity_minus(D1111 @ D1111.T, gamma**2)      # gamma^2 I - D1111 D1111'
     DK = -D1121 @ D1111.T @ solve(gram, D1112) - D1122 if gram.size else -D1122
     n = p.A.shape[0]
-    Z_inv = np.eye(n) - (Y @ X) / gamma**2
+    Z_inv = identity_minus((Y @ X) / gamma**2)
     BK = solve(Z_inv, -L2 + (p.B2 + L12) @ DK)
     CK = F2 - DK @ (p.C2 + F12)
     AK = p.A + p.B @ F - BK @ (p.C2 + F12)

@@ -46,15 +46,15 @@ class HamiltonianPair:
         n = p.A.shape[0]
         self.n, self.m1, self.p1 = n, p.D11.shape[1], p.D11.shape[0]
         self.base_x = _hamiltonian(p.A, np.zeros((n, n)), -p.C1.T @ p.C1)
-        self.left_x = np.vstack([p.B, -p.C1.T @ p.D1_])
-        self.right_x = np.hstack([p.D1_.T @ p.C1, p.B.T])
+        self.left_x = np.concatenate((p.B, -p.C1.T @ p.D1_))
+        self.right_x = np.concatenate((p.D1_.T @ p.C1, p.B.T), axis=1)
         self.gram_x = p.D1_.T @ p.D1_
         # R = gram_x - gamma^2 diag(I, 0): a 0/1 mask times gamma^2 subtracts gamma^2 from
         # the first m1 diagonal entries and 0 elsewhere (the same numbers as in place)
         self.mask_x = np.diag((np.arange(self.gram_x.shape[0]) < self.m1).astype(float))
         self.base_y = _hamiltonian(p.A.T, np.zeros((n, n)), -p.B1 @ p.B1.T)
-        self.left_y = np.vstack([p.C.T, -p.B1 @ p.D_1.T])
-        self.right_y = np.hstack([p.D_1 @ p.B1.T, p.C])
+        self.left_y = np.concatenate((p.C.T, -p.B1 @ p.D_1.T))
+        self.right_y = np.concatenate((p.D_1 @ p.B1.T, p.C), axis=1)
         self.gram_y = p.D_1 @ p.D_1.T
         self.mask_y = np.diag((np.arange(self.gram_y.shape[0]) < self.p1).astype(float))
 

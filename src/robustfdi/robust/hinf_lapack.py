@@ -18,7 +18,7 @@ import numpy as np
 from scipy.linalg.lapack import dgeev, dgesdd, dgesdd_lwork, dgesv, dsyevd, zgesdd, zgesdd_lwork, zgesv
 
 __all__ = ["solve", "complex_solve", "eigvals", "eigvalsh", "eigh", "singular_values", "svd", "condition_number",
-           "frobenius_bound", "exceeds_norm"]
+           "frobenius_bound", "exceeds_norm", "identity_minus", "identity_plus"]
 
 
 def _finite(M):
@@ -152,3 +152,25 @@ def _symmetric(S, compute_v):
     if info > 0:
         raise np.linalg.LinAlgError("Eigenvalues did not converge")
     return w, V
+
+
+def _diagonal(M):
+    """The diagonal of each trailing square matrix of the fresh C-ordered M, as a writable view."""
+    n = M.shape[-1]
+    return M.reshape(M.shape[:-2] + (n * n,))[..., ::n + 1]
+
+
+def identity_minus(M, scale=1.0):
+    """``scale * np.eye(n) - M`` for a square M or a stack (..., n, n), real or complex, scale
+    > 0: the same numbers (0 - m off the diagonal, scale - m on it) without forming I."""
+    out = np.subtract(0.0, M)
+    _diagonal(out)[...] += scale
+    return out
+
+
+def identity_plus(M):
+    """``np.eye(n) + M`` for a square M or a stack (..., n, n): the same numbers (0 + m off the
+    diagonal, 1 + m on it) without forming I."""
+    out = np.add(M, 0.0)
+    _diagonal(out)[...] += 1.0
+    return out

@@ -17,7 +17,7 @@ import numpy as np
 from slycot import tb01id
 
 from robustfdi.errors import VerificationError
-from robustfdi.robust.hinf_lapack import condition_number, singular_values, solve, svd
+from robustfdi.robust.hinf_lapack import condition_number, identity_minus, identity_plus, singular_values, solve, svd
 
 __all__ = ["NormalizedPlant", "normalize", "balance", "parrott_bound", "restore_controller"]
 
@@ -52,17 +52,18 @@ def normalize(A, B1, B2, C1, C2, D11, D12, D21, D22, factors=None) -> Normalized
     if factors is None:
         factors = svd(D12), svd(D21)
     (U12, s12, V12t), (U21, s21, V21t) = factors     # D12 = U12 [S; 0] V12^T, D21 = U21 [S, 0] V21^T
-    Tz = np.hstack([U12[:, m2:], U12[:, :m2]])    # z~ = Tz^T z puts the range of D12 last
+    Tz = np.concatenate((U12[:, m2:], U12[:, :m2]), axis=1)    # z~ = Tz^T z puts the range of D12 last
     Tu = V12t.T / s12                             # u = Tu u~ makes D12 Tu orthonormal
-    Tw = np.hstack([V21t[p2:].T, V21t[:p2].T])    # w = Tw w~ puts the row space of D21 last
+    Tw = np.concatenate((V21t[p2:].T, V21t[:p2].T), axis=1)    # w = Tw w~ puts the row space of D21 last
     Ty = (U21 / s21).T                            # y~ = Ty y
     B1, B2, C1, C2, D11 = B1 @ Tw, B2 @ Tu, Tz.T @ C1, Ty @ C2, Tz.T @ D11 @ Tw
-    D12n = np.vstack([np.zeros((p1 - m2, m2)), np.eye(m2)])
-    D21n = np.hstack([np.zeros((p2, m1 - p2)), np.eye(p2)])
+    D12n, D21n = np.zeros((p1, m2)), np.zeros((p2, m1))          # [0; I] and [0, I]
+    D12n[np.arange(p1 - m2, p1), np.arange(m2)] = 1.0
+    D21n[np.arange(p2), np.arange(m1 - p2, m1)] = 1.0
     return NormalizedPlant(
         A=A, B1=B1, B2=B2, C1=C1, C2=C2, D11=D11, D22=Ty @ D22 @ Tu, Tu=Tu, Ty=Ty,
-        B=np.hstack([B1, B2]), C=np.vstack([C1, C2]),
-        D1_=np.hstack([D11, D12n]), D_1=np.vstack([D11, D21n]),
+        B=np.concatenate((B1, B2), axis=1), C=np.concatenate((C1, C2)),
+        D1_=np.concatenate((D11, D12n), axis=1), D_1=np.concatenate((D11, D21n)),
     )
 
 
@@ -98,10 +99,10 @@ def balance(p: NormalizedPlant) -> NormalizedPlant:
 
 def restore_controller(p: NormalizedPlant, AK, BK, CK, DK):
     """Undo the normalization: put D22 back (K = K0 (I + D22 K0)^-1), then u = Tu u~, y~ = Ty y."""
-    loop = np.eye(DK.shape[0]) + DK @ p.D22
+    loop = identity_plus(DK @ p.D22)
     if condition_number(loop) > 1e12:       # np.linalg.cond's value
         raise VerificationError("the controller makes the loop with D22 ill posed (I + DK D22 singular)")
     M_C, M_D = solve(loop, CK), solve(loop, DK)      # dgesv: np.linalg.solve's values
     AK = AK - BK @ p.D22 @ M_C
-    BK = BK @ (np.eye(p.D22.shape[0]) - p.D22 @ M_D)
+    BK = BK @ identity_minus(p.D22 @ M_D)
     return AK, BK @ p.Ty, p.Tu @ M_C, p.Tu @ M_D @ p.Ty

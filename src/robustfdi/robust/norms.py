@@ -21,7 +21,8 @@ import control
 import numpy as np
 
 from robustfdi.errors import ConvergenceError, InputError
-from robustfdi.robust.hinf_lapack import complex_solve, condition_number, eigvals, exceeds_norm, singular_values, solve
+from robustfdi.robust.hinf_lapack import (complex_solve, condition_number, eigvals, exceeds_norm, identity_minus,
+                                         singular_values, solve)
 from robustfdi.robust.frequency_response import (  # noqa: F401  (freqresp: re-exported)
     balanced_realization as _balanced,
     estimated_response,
@@ -552,7 +553,7 @@ def _lft_lower_response(plant, controller, nmeas, ncon, w, few=4):
     Pw, Kw = response(*plant), response(*controller)
     nz, nw = plant[2].shape[0] - nmeas, plant[1].shape[1] - ncon
     P11, P12, P21, P22 = Pw[:, :nz, :nw], Pw[:, :nz, nw:], Pw[:, nz:, :nw], Pw[:, nz:, nw:]
-    loop = np.eye(nmeas) - P22 @ Kw
+    loop = identity_minus(P22 @ Kw)
     if loop.shape[0] <= few:
         closing = np.empty(P21.shape, dtype=complex)
         for k in range(loop.shape[0]):
@@ -594,19 +595,19 @@ def _lft_lower(A, B, C, D, Ak, Bk, Ck, Dk, nmeas, ncon):
     B1, B2 = B[:, :nw], B[:, nw:]
     C1, C2 = C[:nz], C[nz:]
     D11, D12, D21, D22 = D[:nz, :nw], D[:nz, nw:], D[nz:, :nw], D[nz:, nw:]
-    loop = np.eye(ncon) - Dk @ D22
+    loop = identity_minus(Dk @ D22)
     if loop.size and condition_number(loop) > 1e12:       # np.linalg.cond's value
         raise InputError("the loop is ill posed: I - DK D22 is singular")
     # u = M (DK C2 x + CK xK + DK D21 w), M = (I - DK D22)^-1, one solve for the three
     n, nk = A.shape[0], Ak.shape[0]
-    Mu = solve(loop, np.hstack([Dk @ C2, Ck, Dk @ D21]))
+    Mu = solve(loop, np.concatenate((Dk @ C2, Ck, Dk @ D21), axis=1))
     Mu_x, Mu_xk, Mu_w = Mu[:, :n], Mu[:, n:n + nk], Mu[:, n + nk:]
     # y = C2 x + D21 w + D22 u
     Y_x, Y_xk, Y_w = C2 + D22 @ Mu_x, D22 @ Mu_xk, D21 + D22 @ Mu_w
     # assembled in place (np.block costs as much as the rest of the LFT here)
     Acl = np.empty((n + nk, n + nk))
     Acl[:n, :n], Acl[:n, n:], Acl[n:, :n], Acl[n:, n:] = A + B2 @ Mu_x, B2 @ Mu_xk, Bk @ Y_x, Ak + Bk @ Y_xk
-    Bcl = np.vstack([B1 + B2 @ Mu_w, Bk @ Y_w])
-    Ccl = np.hstack([C1 + D12 @ Mu_x, D12 @ Mu_xk])
+    Bcl = np.concatenate((B1 + B2 @ Mu_w, Bk @ Y_w))
+    Ccl = np.concatenate((C1 + D12 @ Mu_x, D12 @ Mu_xk), axis=1)
     Dcl = D11 + D12 @ Mu_w
     return Acl, Bcl, Ccl, Dcl
