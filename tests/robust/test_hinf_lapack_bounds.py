@@ -1,5 +1,6 @@
 """The shortcuts of the H-infinity certificate and assumptions against their numpy references.
 
+* ``all_finite`` (a count of the finite entries) is ``np.isfinite(M).all()``;
 * ``identity_minus`` and ``identity_plus`` (I without forming it) give numpy's numbers, signs of
   zeros included;
 * ``condition_number`` of a 1 x 1 matrix (no SVD) and ``exceeds_norm`` (the SVD only where
@@ -17,7 +18,8 @@ from hypothesis import given, settings, strategies as st
 
 from robustfdi.robust import norms
 from robustfdi.robust.frequency_response import balanced_realization
-from robustfdi.robust.hinf_lapack import condition_number, exceeds_norm, frobenius_bound, identity_minus, identity_plus
+from robustfdi.robust.hinf_lapack import (all_finite, condition_number, exceeds_norm, frobenius_bound, identity_minus,
+                                         identity_plus)
 
 
 @settings(max_examples=60, deadline=None)
@@ -142,3 +144,16 @@ def test_identity_shifts_are_numpys_to_the_sign_of_zero(seed, n, stack, complex_
     assert same_bits(identity_minus(M, scale), scale * np.eye(n) - M)
     assert same_bits(identity_minus(M), np.eye(n) - M)
     assert same_bits(identity_plus(M), np.eye(n) + M)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 100_000), m=st.integers(0, 6), n=st.integers(0, 6),
+       bad=st.sampled_from([None, np.nan, np.inf, -np.inf, 1e308]), complex_entries=st.booleans())
+def test_all_finite_is_numpys_verdict(seed, m, n, bad, complex_entries):
+    rng = np.random.default_rng(seed)
+    M = rng.standard_normal((m, n)) * (1e308 if bad == 1e308 else 1.0)
+    if complex_entries:
+        M = M + 1j * rng.standard_normal((m, n))
+    if bad is not None and M.size:
+        M.flat[int(rng.integers(M.size))] = bad
+    assert all_finite(M) == bool(np.isfinite(M).all())

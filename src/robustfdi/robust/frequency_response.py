@@ -20,7 +20,7 @@ import scipy.linalg as la
 from scipy.linalg.lapack import dgebal as _dgebal
 
 from robustfdi.errors import InputError
-from robustfdi.robust.hinf_lapack import complex_solve
+from robustfdi.robust.hinf_lapack import all_finite, complex_solve
 
 __all__ = ["freqresp", "PreparedResponse", "state_space_arrays", "require_finite", "balanced_realization",
            "is_discrete", "strictly_proper_response", "estimated_response", "modal_form"]
@@ -39,7 +39,7 @@ def state_space_arrays(sys):
 def require_finite(arrays):
     """The state-space arrays (A, B, C, D), or InputError naming the first with a non-finite entry."""
     for name, M in zip("ABCD", arrays):
-        if not np.isfinite(M).all():
+        if not all_finite(M):
             raise InputError(f"state-space matrix {name} has non-finite entries")
     return arrays
 

@@ -20,7 +20,7 @@ import control
 import numpy as np
 
 from robustfdi.errors import DetectabilityError, InputError, RankConditionError, StabilizabilityError
-from robustfdi.robust.hinf_lapack import eigvals, frobenius_bound, singular_values, svd
+from robustfdi.robust.hinf_lapack import all_finite, eigvals, frobenius_bound, singular_values, svd
 
 __all__ = ["partition_plant", "check_assumptions"]
 
@@ -31,7 +31,7 @@ def partition_plant(P, nmeas, ncon):
     if P.dt not in (None, 0):
         raise InputError(f"hinfsyn designs continuous-time controllers; P has dt = {P.dt}")
     A, B, C, D = (np.asarray(M, dtype=float) for M in (P.A, P.B, P.C, P.D))
-    if not all(np.all(np.isfinite(M)) for M in (A, B, C, D)):
+    if not all(all_finite(M) for M in (A, B, C, D)):
         raise InputError("P has non-finite entries")
     nw, nz = B.shape[1] - ncon, C.shape[0] - nmeas
     if not (0 < ncon <= B.shape[1] and 0 < nmeas <= C.shape[0]):

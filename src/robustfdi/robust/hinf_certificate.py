@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import control
 import numpy as np
 
@@ -90,8 +92,8 @@ def certify(K, plant, nmeas, ncon, gamma, gamma_infeasible, rtol, axis_tol, hist
     controller = require_finite(tuple(np.asarray(M, dtype=float) for M in (K.A, K.B, K.C, K.D)))
     closed = _lft_lower(*plant, *controller, nmeas, ncon)
     poles = eigvals(closed[0])
-    abscissa = float(np.max(poles.real))
-    if np.any(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles))):
+    abscissa = float(np.maximum.reduce(poles.real))      # np.max's reduction without its wrapper
+    if np.count_nonzero(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles))):
         raise VerificationError(f"closed loop at gamma = {gamma:.6g} is not stable "
                                 f"(spectral abscissa {abscissa:+.3g})")
     achieved, frequency = _cross_checked_norms(*closed, 0.0, [(slice(None), slice(None))], poles=poles)[0]
@@ -99,7 +101,7 @@ def certify(K, plant, nmeas, ncon, gamma, gamma_infeasible, rtol, axis_tol, hist
     # sigma_max carries noise of up to ~1e-3; the spread of two evaluations at the peak
     # (from the closed loop's realization and from the responses of P and K) estimates
     # it and must fit under the bound as well.
-    if np.isfinite(frequency):
+    if math.isfinite(frequency):
         second = _lft_lower_response(plant, controller, nmeas, ncon, [frequency])[0]
         at_peak = float(singular_values(second)[0]) if second.size else 0.0
     else:

@@ -17,13 +17,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg.lapack import dgeev, dgesdd, dgesdd_lwork, dgesv, dsyevd, zgesdd, zgesdd_lwork, zgesv
 
-__all__ = ["solve", "complex_solve", "eigvals", "eigvalsh", "eigh", "singular_values", "svd", "condition_number",
+__all__ = ["all_finite", "solve", "complex_solve", "eigvals", "eigvalsh", "eigh", "singular_values", "svd", "condition_number",
            "frobenius_bound", "exceeds_norm", "identity_minus", "identity_plus"]
 
 
-def _finite(M):
-    """Whether every entry of M is finite (ndarray.all's reduction without its Python wrapper)."""
-    return bool(np.logical_and.reduce(np.isfinite(M), axis=None))
+def all_finite(M):
+    """Whether every entry of M is finite (a count of the finite entries: the verdict of
+    ``np.isfinite(M).all()`` without the reduction machinery, which costs microseconds here)."""
+    return np.count_nonzero(np.isfinite(M)) == M.size
 
 
 def solve(A, B):
@@ -65,7 +66,7 @@ def singular_values(M):
     an empty array for an empty M."""
     if M.size == 0:
         return np.zeros(0)
-    if not _finite(M):
+    if not all_finite(M):
         raise np.linalg.LinAlgError("SVD did not converge")
     kind = "z" if M.dtype.kind == "c" else "d"
     routine = zgesdd if kind == "z" else dgesdd
@@ -80,7 +81,7 @@ def svd(M):
     ``np.linalg.svd(M)``'s values; numpy's own call for an empty M)."""
     if M.size == 0:
         return np.linalg.svd(M)
-    if not _finite(M):
+    if not all_finite(M):
         raise np.linalg.LinAlgError("SVD did not converge")
     U, s, Vt, info = dgesdd(M, compute_uv=1, full_matrices=1, lwork=_workspace("d", *M.shape, 1))
     if info > 0:
@@ -129,7 +130,7 @@ def eigvals(A):
     order of ``np.linalg.eigvals``, and its LinAlgError on non-finite entries."""
     if A.shape[0] == 0:
         return np.zeros(0, dtype=complex)
-    if not _finite(A):
+    if not all_finite(A):
         raise np.linalg.LinAlgError("Array must not contain infs or NaNs")
     real, imag, _, _, info = dgeev(A, compute_vl=0, compute_vr=0)
     if info > 0:

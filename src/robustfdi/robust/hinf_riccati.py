@@ -16,14 +16,16 @@ import numpy as np
 import scipy.linalg as la
 from scipy.linalg.lapack import dgees as _dgees, dtrsen as _dtrsen
 
-from robustfdi.robust.hinf_lapack import eigh, eigvalsh, solve
+from robustfdi.robust.hinf_lapack import all_finite, eigh, eigvalsh, solve
 
 __all__ = ["RiccatiFailure", "near_axis_frequency", "stabilizing_solution"]
 
 _TINY, _EPS = np.finfo(float).tiny, np.finfo(float).eps      # looked up once: each lookup costs microseconds
-# the reductions behind ndarray.min/max/sum/all, called without the methods' Python wrappers
-# (the same ufunc reductions, so the same numbers; a trial makes a dozen on 13-26 entries)
-_min, _max, _sum, _all = np.minimum.reduce, np.maximum.reduce, np.add.reduce, np.logical_and.reduce
+# the reductions behind ndarray.min/max/sum, called without the methods' Python wrappers (the
+# same ufunc reductions, so the same numbers; a trial makes a dozen on 13-26 entries); boolean
+# any/all are counts of True (np.count_nonzero, cheaper than a logical reduction), and the
+# extremes of a few finite floats come from Python's min/max over their list (the same number)
+_min, _max, _sum = np.minimum.reduce, np.maximum.reduce, np.add.reduce
 
 
 class RiccatiFailure(Exception):
@@ -51,7 +53,7 @@ def _ordered_schur(H, name):
     T, Z, real, imag, _, _, _, info = _dtrsen(real < 0.0, T, Z, job="N")
     stable = real < 0.0
     sdim = int(np.count_nonzero(stable))
-    if info or not _all(stable[:sdim]):
+    if info or np.count_nonzero(stable[:sdim]) != sdim:
         raise RiccatiFailure(f"{name}: Hamiltonian eigenvalues too close to the imaginary axis "
                              "to separate")
     return Z, real + 1j * imag, sdim
@@ -94,7 +96,7 @@ def _near_axis_frequency(eigenvalues, magnitudes, abs_real, sdim, axis_tol):
     distance = np.abs(rest[:, None] + stable.conj()[None, :])   # |u_i + conj(s_j)| = |s_j + conj(u_i)|
     nearest = np.concatenate([_min(distance, axis=0, initial=np.inf), _min(distance, axis=1, initial=np.inf)])
     on_axis = (abs_real <= axis_tol * magnitudes) | (nearest >= abs_real)
-    if not np.logical_or.reduce(on_axis):
+    if not np.count_nonzero(on_axis):
         return None
     return float(np.abs(eigenvalues[on_axis].imag).min())
 
@@ -151,7 +153,7 @@ def stabilizing_solution(H, name, *, axis_tol, basis_cond_tol, residual_tol, res
     Z, eigenvalues, sdim = _ordered_schur(H, name)
     magnitudes, abs_real = np.abs(eigenvalues), np.abs(eigenvalues.real)
     if damping is not None:
-        damping.append(float(_min(abs_real / np.maximum(magnitudes, _TINY))))
+        damping.append(min((abs_real / np.maximum(magnitudes, _TINY)).tolist()))      # finite ratios
     omega = _near_axis_frequency(eigenvalues, magnitudes, abs_real, sdim, axis_tol)
     if omega is not None:
         raise RiccatiFailure(f"{name}: Hamiltonian has an imaginary-axis eigenvalue (w = {omega:.4g} rad/s)")
@@ -164,7 +166,7 @@ def stabilizing_solution(H, name, *, axis_tol, basis_cond_tol, residual_tol, res
         raise RiccatiFailure(f"{name}: stable subspace has no graph form (X1 singular)") from None
     X = X + X.T
     X *= 0.5                           # the symmetric part, in place
-    if not _all(np.isfinite(X), axis=None):
+    if not all_finite(X):
         raise RiccatiFailure(f"{name}: stable subspace has no graph form (X1 singular)")
     spectrum = eigh if eigenvectors else eigvalsh
     eig = spectrum(X)                  # ||X||_2 = max |eig| (X symmetric)
@@ -177,7 +179,7 @@ def stabilizing_solution(H, name, *, axis_tol, basis_cond_tol, residual_tol, res
     # A weight pole at -1e-6 beside dynamics at 1e2 gives kappa ~ 1e8, and no double-
     # precision X has a relative residual below about eps kappa.
     H_norm = _norm1(np.abs(H))
-    kappa = H_norm / max(-2.0 * _max(eigenvalues.real[:n]), _TINY)
+    kappa = H_norm / max(-2.0 * max(eigenvalues.real[:n].tolist()), _TINY)      # finite (dgees')
     allowed = max(residual_tol, residual_cond_tol * _EPS * kappa)
     relative, residual = _riccati_residual(X, F, G, Q, H_norm, allowed)
     for _ in range(newton_steps):

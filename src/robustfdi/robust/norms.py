@@ -17,6 +17,8 @@ filters), so they take and return :class:`control.StateSpace` objects.
 
 from __future__ import annotations
 
+import math
+
 import control
 import numpy as np
 
@@ -130,7 +132,7 @@ def _axis_crossings(eig, axis_tol):
     """|Im lambda| (sorted, unique) of the eigenvalues of a Hamiltonian spectrum that
     :func:`_imaginary_axis_frequencies` counts as on the axis."""
     on_axis = np.abs(eig.real) <= axis_tol * np.maximum(1.0, np.abs(eig))
-    if not np.logical_or.reduce(on_axis) and _mirrors_found(eig):
+    if not np.count_nonzero(on_axis) and _mirrors_found(eig):
         return np.zeros(0)
     distance = np.abs(eig[None, :] + eig.conj()[:, None])    # |lambda_j - (-conj(lambda_i))|
     np.fill_diagonal(distance, np.inf)
@@ -153,8 +155,8 @@ def _mirrors_found(eig) -> bool:
     if stable.size == 0 or rest.size == 0:
         return False
     distance = np.abs(rest[:, None] + stable.conj()[None, :])
-    return bool(np.logical_and.reduce(np.minimum.reduce(distance, axis=0) < np.abs(stable.real))
-                and np.logical_and.reduce(np.minimum.reduce(distance, axis=1) < np.abs(rest.real)))
+    return (np.count_nonzero(np.minimum.reduce(distance, axis=0) < np.abs(stable.real)) == stable.size
+            and np.count_nonzero(np.minimum.reduce(distance, axis=1) < np.abs(rest.real)) == rest.size)
 
 
 def linf_norm(sys, *, rtol: float = 1e-8, axis_tol: float = 1e-7, max_iter: int = 100,
@@ -463,7 +465,7 @@ def _cross_checked_norms(A, B, C, D, dt, channels, *, rtol=1e-8, axis_tol=1e-7, 
         poles = np.linalg.eigvals(A)
     Ab, Bb, Cb = _balanced(A, B, C)
     sigma = singular_values(Ab)      # cond(Ab) as np.linalg.cond forms it
-    trusted = not (np.any(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles)))
+    trusted = not (np.count_nonzero(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles)))
                    or sigma[0] > max_cond * sigma[-1])
     results = []
     for rows, columns in channels:
@@ -512,7 +514,7 @@ def _checked_peak(Ab, Bb, Cb, D, value, w0, *, rtol, axis_tol, agree_tol, near_a
     and a few LU solves.
     """
     # value > sigma_max(D) (np.linalg.norm(D, 2)'s value; its SVD only where ||D||_F does not settle it)
-    if not (np.isfinite(w0) and np.isfinite(value)) or not exceeds_norm(value, D):
+    if not (math.isfinite(w0) and math.isfinite(value)) or not exceeds_norm(value, D):
         return None
     at_w0, at_zero = _lu_responses(Ab, Bb, Cb, D, [w0, 0.0])
     start, start_w = float(singular_values(at_w0)[0]) if at_w0.size else 0.0, float(w0)
