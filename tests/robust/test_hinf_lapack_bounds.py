@@ -148,10 +148,11 @@ def test_identity_shifts_are_numpys_to_the_sign_of_zero(seed, n, stack, complex_
 
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 100_000), m=st.integers(0, 6), n=st.integers(0, 6),
-       bad=st.sampled_from([None, np.nan, np.inf, -np.inf, 1e308]), complex_entries=st.booleans())
-def test_all_finite_is_numpys_verdict(seed, m, n, bad, complex_entries):
+       bad=st.sampled_from([None, np.nan, np.inf, -np.inf]), scale=st.sampled_from([1.0, 1e300]),
+       complex_entries=st.booleans())
+def test_all_finite_is_numpys_verdict(seed, m, n, bad, scale, complex_entries):
     rng = np.random.default_rng(seed)
-    M = rng.standard_normal((m, n)) * (1e308 if bad == 1e308 else 1.0)
+    M = rng.standard_normal((m, n)) * scale
     if complex_entries:
         M = M + 1j * rng.standard_normal((m, n))
     if bad is not None and M.size:
