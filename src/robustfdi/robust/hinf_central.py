@@ -5,8 +5,6 @@ normalized plant (:mod:`robustfdi.robust.hinf_normalization`).
 
 from __future__ import annotations
 
-import numpy as np
-
 from robustfdi.robust.hinf_lapack import identity_minus, solve
 from robustfdi.robust.hinf_normalization import NormalizedPlant
 

@@ -10,6 +10,7 @@ holds every threshold of the synthesis.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -147,7 +148,7 @@ def solve_at(pair: HamiltonianPair, gamma, parrott, tol: HinfTolerances, damping
     except RiccatiFailure as failure:
         raise GammaInfeasible(str(failure)) from None
     rho = _spectral_radius_product(lam, V, Y)
-    if gamma - np.sqrt(rho) <= tol.spectral_tol * gamma:
+    if gamma - math.sqrt(rho) <= tol.spectral_tol * gamma:      # IEEE sqrt: np.sqrt's value
         raise GammaInfeasible(f"rho(XY) = {rho:.6g} >= gamma^2 = {gamma**2:.6g}", rho)
     return X, Y, R, Rt, rho
 

@@ -12,9 +12,8 @@ above the estimate (5 gamma trials each on the distillation and paper plants).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-
-import numpy as np
 
 from robustfdi.errors import InfeasibleError, InputError
 from robustfdi.robust.hinf_feasibility import GammaInfeasible, HamiltonianPair, HinfTolerances, riccati_options, solve_at
@@ -77,7 +76,7 @@ class GammaSearch:
         (see :func:`narrow_bracket`) a lower bound of the optimum if gamma is feasible, a feasible
         gamma if gamma is not."""
         rho = self.rhos.get(gamma)
-        return None if rho is None else float(np.sqrt(rho))
+        return None if rho is None else math.sqrt(rho)       # IEEE sqrt: np.sqrt's value
 
     def bracket(self, gamma_range):
         """(infeasible low, feasible high), tested gammas.
@@ -154,10 +153,15 @@ def narrow_bracket(search: GammaSearch, low, high, width, spacing=None):
         bound_high, bound_low = search.coupling_bound(high), search.coupling_bound(low)
         lower = max(low, bound_high) if bound_high is not None else low
         upper = min(high, bound_low) if bound_low is not None else high
-        known = [(g**-2, psi(g)) for g in dict.fromkeys(t.gamma for t in reversed(search.history))
-                 if psi(g) is not None][:3]
+        known = []                # (u, psi) of the latest three distinct trials where psi exists
+        for g in dict.fromkeys(t.gamma for t in reversed(search.history)):
+            value = psi(g)
+            if value is not None:
+                known.append((g**-2, value))
+                if len(known) == 3:
+                    break
         if same_side >= 3 or upper <= lower:
-            trial = float(np.sqrt(low * high)) if low > 0 else 0.5 * high
+            trial = math.sqrt(low * high) if low > 0 else 0.5 * high
         else:
             estimate = _root_estimate(known, lower, upper)
             existence = _existence_estimate(search) if psi(low) is None else None
@@ -166,7 +170,7 @@ def narrow_bracket(search: GammaSearch, low, high, width, spacing=None):
             if (estimate <= low and last_feasible is False) or (estimate >= high and last_feasible):
                 # the estimate lies beyond the end just tested, whose outcome contradicts
                 # it: no information, so bisect instead of creeping along that end
-                trial = float(np.sqrt(low * high)) if low > 0 else 0.5 * high
+                trial = math.sqrt(low * high) if low > 0 else 0.5 * high
             else:
                 estimate = min(max(float(estimate), lower), upper)   # np.clip's value on scalars, cheaper
                 trial = estimate * (1.0 - spacing / 3.0 if last_feasible else 1.0 + spacing / 3.0)
@@ -216,4 +220,4 @@ def _root_estimate(points, lower, upper):
     for u in candidates:
         if u > 0 and lower <= u**-0.5 <= upper:
             return float(u**-0.5)
-    return float(np.sqrt(lower * upper)) if lower > 0 else 0.5 * upper
+    return math.sqrt(lower * upper) if lower > 0 else 0.5 * upper
