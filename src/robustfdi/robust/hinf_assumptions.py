@@ -58,7 +58,7 @@ def _uncontrollable_modes(A, B, eigenvalues, rank_tol):
     # ||[A, B]||_2 <= ||[A, B]||_F: a pencil whose smallest singular value clears
     # rank_tol max(1, ||[A, B]||_F) is controllable at lambda whatever the 2-norm, which
     # is then only computed (numpy's SVD without vectors) for a pencil below that bound
-    frobenius_scale = max(1.0, float(np.sqrt(np.sum(AB * AB))))
+    frobenius_scale = max(1.0, float(np.sqrt(np.add.reduce(AB * AB, axis=None))))     # np.sum's reduction
     scale = None
     uncontrollable = []
     for lam in eigenvalues:
@@ -125,15 +125,16 @@ def check_assumptions(A, B1, B2, C1, C2, D11, D12, D21, rank_tol, axis_tol):
     # pseudo-inverse, D12perp an orthonormal basis of the complement of range D12).
     # D12^+ = V12 S12^-1 U12[:, :m2]' and D21^+ = V21[:p2]' S21^-1 U21' (full rank, checked above)
     m2, p2 = D12.shape[1], D21.shape[0]
+    # (the output and input matrices of the two PBH tests are formed only for modes on the axis)
     A_z = A - B2 @ (V12t.T @ ((U12[:, :m2].T @ C1) / s12[:, None]))
-    C_z = U12[:, m2:].T @ C1
-    for lam in _uncontrollable_modes(A_z.T, C_z.T, _on_axis(eigvals(A_z), axis_tol), rank_tol):
+    modes = _on_axis(eigvals(A_z), axis_tol)
+    for lam in _uncontrollable_modes(A_z.T, (U12[:, m2:].T @ C1).T, modes, rank_tol) if modes else ():
         raise RankConditionError(
             f"[A - jwI, B2; C1, D12] loses column rank at w = {abs(lam.imag):.6g} rad/s "
             f"(invariant zero {_format_mode(lam)} on the imaginary axis)")
     A_y = A - ((B1 @ V21[:p2].T) / s21[None, :]) @ U21.T @ C2
-    B_y = B1 @ V21[p2:].T
-    for lam in _uncontrollable_modes(A_y, B_y, _on_axis(eigvals(A_y), axis_tol), rank_tol):
+    modes = _on_axis(eigvals(A_y), axis_tol)
+    for lam in _uncontrollable_modes(A_y, B1 @ V21[p2:].T, modes, rank_tol) if modes else ():
         raise RankConditionError(
             f"[A - jwI, B1; C2, D21] loses row rank at w = {abs(lam.imag):.6g} rad/s "
             f"(invariant zero {_format_mode(lam)} on the imaginary axis)")
