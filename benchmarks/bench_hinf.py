@@ -23,7 +23,11 @@ BLAS runs single-threaded for both tools (OPENBLAS_NUM_THREADS=1 unless set): on
 shared 2-core machine, threaded BLAS on these small matrices is dominated by thread
 contention (we measured control.hinfsyn at 17 s instead of 0.5 s on the paper's plant).
 
-Run: python benchmarks/bench_hinf.py [--repeats N] [--profile-only]
+``--against TREE`` times only hinfsyn on the paper's plant, here and in another source tree
+(a worktree of main, say), alternated in two worker processes (the machine's speed drifts up
+to 2x within minutes, so old and new are compared in the same minutes).
+
+Run: python benchmarks/bench_hinf.py [--repeats N] [--profile-only | --against TREE [--rounds R]]
 """
 
 from __future__ import annotations
@@ -138,9 +142,18 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=10,
                         help="timing repeats of each tool (the peer once if a run takes > 1 s)")
+    parser.add_argument("--against", metavar="TREE",
+                        help="only time hinfsyn on the paper's plant here and in the source tree TREE (e.g. "
+                             "a worktree of main), alternated in two worker processes, and print the pairs")
+    parser.add_argument("--rounds", type=int, default=30, help="alternations of --against (default 30)")
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--profile-only", action="store_true",
                         help="only the paper plant's ratio and the table of where the time goes")
     args = parser.parse_args()
+    if args.worker:
+        return timing_worker()
+    if args.against:
+        return alternate_against(args.against, args.rounds, args.repeats)
     from robustfdi.robust.plant import pitch_axis_plant
     import dkpy
 
@@ -164,6 +177,70 @@ def main():
     print(f"\nminimum time ratio {min(ratios):.1f}x (aim: >= 40x on the paper's plant)")
     profile_phases("Paper's pitch-axis plant", paper.P, paper.nmeas, paper.ncon, args.repeats)
     bench_freqresp(args.repeats)
+
+
+def timing_worker():
+    """Serve --against: read a count n per line, answer the best CPU time (ms) of n hinfsyn calls
+    on the paper's plant with the robustfdi this process imports."""
+    import sys
+    from robustfdi.robust.plant import pitch_axis_plant
+
+    paper = pitch_axis_plant()
+    for _ in range(20):
+        hinfsyn(paper.P, paper.nmeas, paper.ncon, rtol=RTOL)
+    print("ready", flush=True)
+    for line in sys.stdin:
+        seconds, _ = best_time(lambda: hinfsyn(paper.P, paper.nmeas, paper.ncon, rtol=RTOL), int(line),
+                               time.process_time)
+        print(f"{1e3 * seconds:.4f}", flush=True)
+
+
+def alternate_against(tree, rounds, calls):
+    """hinfsyn on the paper's plant in this source tree (new) and in ``tree`` (old), alternated:
+    two worker processes (PYTHONPATH=<tree>/src each), which in turn time the best of ``calls``
+    calls (CPU), ``rounds`` times, the order swapped every round, so that both see the same
+    minutes of a machine whose speed drifts.  Prints the pairs, the best of each and the median
+    of the pair ratios new/old."""
+    import statistics
+    import subprocess
+    import sys
+
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+    def start(root):
+        env = dict(os.environ, PYTHONPATH=os.path.join(root, "src"), OPENBLAS_NUM_THREADS="1")
+        worker = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--worker"], cwd=root, env=env,
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        if worker.stdout.readline().strip() != "ready":
+            raise RuntimeError(f"the timing worker in {root} did not start")
+        return worker
+
+    def ask(worker):
+        worker.stdin.write(f"{calls}\n")
+        worker.stdin.flush()
+        return float(worker.stdout.readline())
+
+    old, new = start(os.path.abspath(tree)), start(here)
+    pairs = []
+    for r in range(rounds):
+        if r % 2 == 0:
+            t_old = ask(old)
+            t_new = ask(new)
+        else:
+            t_new = ask(new)
+            t_old = ask(old)
+        pairs.append((t_old, t_new))
+    for worker in (old, new):
+        worker.stdin.close()
+        worker.wait()
+    print(f"hinfsyn on the paper's plant, best of {calls} calls (CPU ms), alternated {rounds} times")
+    print(f"  old: {os.path.abspath(tree)}\n  new: {here}")
+    print(f"  {'old':>8} {'new':>8} {'new/old':>8}")
+    for t_old, t_new in pairs:
+        print(f"  {t_old:8.3f} {t_new:8.3f} {t_new / t_old:8.3f}")
+    olds, news = [a for a, _ in pairs], [b for _, b in pairs]
+    print(f"best old {min(olds):.3f} ms, best new {min(news):.3f} ms: ratio of the bests {min(news) / min(olds):.3f}; "
+          f"median of the pair ratios {statistics.median(b / a for a, b in pairs):.3f}")
 
 
 def profile_phases(name, P, nmeas, ncon, repeats):
