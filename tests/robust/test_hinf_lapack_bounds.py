@@ -3,7 +3,8 @@
 * ``all_finite`` (a count of the finite entries) is ``np.isfinite(M).all()``;
 * ``identity_minus`` and ``identity_plus`` (I without forming it) give numpy's numbers, signs of
   zeros included;
-* ``condition_number`` of a 1 x 1 matrix (no SVD) and ``exceeds_norm`` (the SVD only where
+* ``condition_exceeds`` (an SVD only where ||M||_F ||M^-1||_F does not settle cond(M) > limit),
+  ``condition_number`` of a 1 x 1 matrix (no SVD) and ``exceeds_norm`` (the SVD only where
   ||M||_F does not settle ``value > ||M||_2``) give numpy's verdicts and values to the bit;
 * ``norms._axis_crossings`` (the mirror test on the two half-planes first) gives the crossings
   of the full pairwise definition, on Hamiltonian spectra with eigenvalues moved next to the
@@ -18,8 +19,8 @@ from hypothesis import given, settings, strategies as st
 
 from robustfdi.robust import norms
 from robustfdi.robust.frequency_response import balanced_realization
-from robustfdi.robust.hinf_lapack import (all_finite, condition_number, exceeds_norm, frobenius_bound, identity_minus,
-                                         identity_plus)
+from robustfdi.robust.hinf_lapack import (all_finite, condition_exceeds, condition_number, exceeds_norm,
+                                         frobenius_bound, identity_minus, identity_plus)
 
 
 @settings(max_examples=60, deadline=None)
@@ -158,3 +159,22 @@ def test_all_finite_is_numpys_verdict(seed, m, n, bad, scale, complex_entries):
     if bad is not None and M.size:
         M.flat[int(rng.integers(M.size))] = bad
     assert all_finite(M) == bool(np.isfinite(M).all())
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(1, 30), log_cond=st.floats(0.0, 13.0),
+       ratio=st.sampled_from([0.01, 0.5, 0.999, 1.0, 1.001, 2.0, 100.0]), singular=st.booleans())
+def test_condition_exceeds_is_the_svd_verdict(seed, n, log_cond, ratio, singular):
+    """s_max > limit s_min with numpy's singular values, for matrices of condition 1 to 1e13
+    (balanced or not: rows scaled) and limits around their condition number."""
+    rng = np.random.default_rng(seed)
+    U, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    V, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    M = (U * np.logspace(0.0, -log_cond, n)) @ V.T
+    M *= 10.0 ** rng.uniform(-3, 3, (n, 1))
+    if singular:
+        M[-1] = 0.0
+    s = np.linalg.svd(M, compute_uv=False)
+    cond = s[0] / s[-1] if s[-1] > 0 else np.inf
+    limit = 1e9 if not np.isfinite(cond) else max(cond * ratio, 1.0)
+    assert condition_exceeds(M, limit) == bool(s[0] > limit * s[-1])

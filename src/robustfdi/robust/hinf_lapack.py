@@ -18,7 +18,7 @@ import numpy as np
 from scipy.linalg.lapack import dgeev, dgesdd, dgesdd_lwork, dgesv, dsyevd, zgesdd, zgesdd_lwork, zgesv
 
 __all__ = ["all_finite", "solve", "complex_solve", "eigvals", "eigvalsh", "eigh", "singular_values", "svd", "condition_number",
-           "frobenius_bound", "exceeds_norm", "identity_minus", "identity_plus"]
+           "frobenius_bound", "exceeds_norm", "condition_exceeds", "identity_minus", "identity_plus"]
 
 
 def all_finite(M):
@@ -153,6 +153,28 @@ def _symmetric(S, compute_v):
     if info > 0:
         raise np.linalg.LinAlgError("Eigenvalues did not converge")
     return w, V
+
+
+def condition_exceeds(M, limit, *, trust_limit=1e10):
+    """``s_max > limit s_min`` for the singular values of the nonempty square M (the SVD's
+    verdict to the bit), with the SVD only where the bound ||M||_F ||M^-1||_F >= cond(M) does
+    not settle it.
+
+    M^-1 comes from an LU solve (dgesv); where the bound is at most min(limit / 2,
+    trust_limit) (1e10), the inverse's relative error (about n eps cond(M), below 1e-3 for n
+    up to ~100) and the SVD's (the same order for s_min) cannot bring the SVD's ratio to limit,
+    so the verdict is False; otherwise (or where the LU finds M singular) the SVD decides."""
+    if M.shape[0] == M.shape[1] and M.size:
+        try:
+            inverse = solve(M, np.eye(M.shape[0]))
+        except np.linalg.LinAlgError:
+            inverse = None
+        if inverse is not None:
+            bound = frobenius_bound(M, 0.0) * frobenius_bound(inverse, 0.0)
+            if bound <= min(0.5 * limit, trust_limit):
+                return False
+    s = singular_values(M)
+    return bool(s[0] > limit * s[-1])
 
 
 def _diagonal(M):

@@ -23,7 +23,8 @@ import control
 import numpy as np
 
 from robustfdi.errors import ConvergenceError, InputError
-from robustfdi.robust.hinf_lapack import (complex_solve, condition_number, eigvals, exceeds_norm, identity_minus,
+from robustfdi.robust.hinf_lapack import (complex_solve, condition_exceeds, condition_number, eigvals, exceeds_norm,
+                                         identity_minus,
                                          singular_values, solve)
 from robustfdi.robust.frequency_response import (  # noqa: F401  (freqresp: re-exported)
     balanced_realization as _balanced,
@@ -464,9 +465,9 @@ def _cross_checked_norms(A, B, C, D, dt, channels, *, rtol=1e-8, axis_tol=1e-7, 
     if poles is None:
         poles = np.linalg.eigvals(A)
     Ab, Bb, Cb = _balanced(A, B, C)
-    sigma = singular_values(Ab)      # cond(Ab) as np.linalg.cond forms it
+    # the SVD's verdict on cond(Ab) > max_cond, its SVD only where ||Ab||_F ||Ab^-1||_F leaves it open
     trusted = not (np.count_nonzero(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles)))
-                   or sigma[0] > max_cond * sigma[-1])
+                   or condition_exceeds(Ab, max_cond))
     results = []
     for rows, columns in channels:
         Bs, Cs, Ds = B[:, columns], C[rows], D[rows][:, columns]
