@@ -17,8 +17,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg.lapack import dgeev, dgesdd, dgesdd_lwork, dgesv, dsyevd, zgesdd, zgesdd_lwork, zgesv
 
-__all__ = ["all_finite", "solve", "complex_solve", "eigvals", "eigvalsh", "eigh", "singular_values", "svd", "condition_number",
-           "frobenius_bound", "exceeds_norm", "condition_exceeds", "identity_minus", "identity_plus"]
+__all__ = ["all_finite", "solve", "complex_solve", "eigvals", "eigvalsh", "eigh", "singular_values", "svd",
+           "condition_number", "frobenius_bound", "exceeds_norm", "condition_exceeds", "identity_minus",
+           "identity_plus"]
 
 
 def all_finite(M):

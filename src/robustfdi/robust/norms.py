@@ -24,8 +24,7 @@ import numpy as np
 
 from robustfdi.errors import ConvergenceError, InputError
 from robustfdi.robust.hinf_lapack import (complex_solve, condition_exceeds, condition_number, eigvals, exceeds_norm,
-                                         identity_minus,
-                                         singular_values, solve)
+                                         identity_minus, singular_values, solve)
 from robustfdi.robust.frequency_response import (  # noqa: F401  (freqresp: re-exported)
     balanced_realization as _balanced,
     estimated_response,
