@@ -25,7 +25,8 @@ contention (we measured control.hinfsyn at 17 s instead of 0.5 s on the paper's 
 
 ``--against TREE`` times only hinfsyn on the paper's plant, here and in another source tree
 (a worktree of main, say), alternated in two worker processes (the machine's speed drifts up
-to 2x within minutes, so old and new are compared in the same minutes).
+to 2x within minutes, so old and new are compared in the same minutes), then compares what
+the two trees' hinfsyn return on the four plants, to the bit.
 
 Run: python benchmarks/bench_hinf.py [--repeats N] [--profile-only | --against TREE [--rounds R]]
 """
@@ -190,9 +191,56 @@ def timing_worker():
         hinfsyn(paper.P, paper.nmeas, paper.ncon, rtol=RTOL)
     print("ready", flush=True)
     for line in sys.stdin:
+        if line.startswith("outputs "):
+            write_outputs(paper, line.split(" ", 1)[1].strip())
+            print("written", flush=True)
+            continue
         seconds, _ = best_time(lambda: hinfsyn(paper.P, paper.nmeas, paper.ncon, rtol=RTOL), int(line),
                                time.process_time)
         print(f"{1e3 * seconds:.4f}", flush=True)
+
+
+def write_outputs(paper, path):
+    """Pickle to ``path`` what hinfsyn returns on the four plants of this benchmark (gamma,
+    achieved norm, peak frequency, gamma_infeasible, spectral abscissa, every trial, K's
+    arrays), or the error it raises, for --against's comparison of two trees."""
+    import pickle
+
+    import dkpy
+
+    distillation = dkpy.example_skogestad2006_p325()
+    plants = {"paper": (paper.P, paper.nmeas, paper.ncon),
+              "distillation": (control.ss(distillation["P"]), distillation["n_y"], distillation["n_u"]),
+              "printed eq. 36-37": (printed_eq36_plant().P, paper.nmeas, paper.ncon),
+              "D-scaled F-16": (dscaled_f16_plant(paper), paper.nmeas, paper.ncon)}
+    outputs = {}
+    for name, (P, nmeas, ncon) in plants.items():
+        try:
+            r = hinfsyn(P, nmeas, ncon, rtol=RTOL)
+        except Exception as failure:        # the comparison reports it, whatever it is
+            outputs[name] = {"error": f"{type(failure).__name__}: {failure}"}
+            continue
+        outputs[name] = {"gamma": r.gamma, "achieved_norm": r.achieved_norm, "peak_frequency": r.peak_frequency,
+                         "gamma_infeasible": r.gamma_infeasible, "abscissa": r.closed_loop_spectral_abscissa,
+                         "history": [t.to_dict() for t in r.history],
+                         **{name: np.asarray(getattr(r.K, name)) for name in "ABCD"}}
+    with open(path, "wb") as stream:
+        pickle.dump(outputs, stream)
+
+
+def different_outputs(old, new):
+    """The (plant, item) pairs where two write_outputs results differ (== on arrays, to the bit)."""
+    differences = []
+    for plant in old:
+        if old[plant].keys() != new[plant].keys():
+            differences.append((plant, "outcome"))
+            continue
+        for item, value in old[plant].items():
+            same = (np.array_equal(value, new[plant][item]) if isinstance(value, np.ndarray)
+                    else value == new[plant][item])
+            if not same:
+                differences.append((plant, item))
+    return differences
 
 
 def alternate_against(tree, rounds, calls):
@@ -200,10 +248,13 @@ def alternate_against(tree, rounds, calls):
     two worker processes (PYTHONPATH=<tree>/src each), which in turn time the best of ``calls``
     calls (CPU), ``rounds`` times, the order swapped every round, so that both see the same
     minutes of a machine whose speed drifts.  Prints the pairs, the best of each and the median
-    of the pair ratios new/old."""
+    of the pair ratios new/old; then whether the two trees' outputs on the four plants
+    (:func:`write_outputs`) are identical to the bit."""
+    import pickle
     import statistics
     import subprocess
     import sys
+    import tempfile
 
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -230,7 +281,15 @@ def alternate_against(tree, rounds, calls):
             t_new = ask(new)
             t_old = ask(old)
         pairs.append((t_old, t_new))
-    for worker in (old, new):
+    outputs = []
+    for worker, label in ((old, "old"), (new, "new")):
+        path = os.path.join(tempfile.mkdtemp(prefix="bench_hinf_"), f"{label}.pkl")
+        worker.stdin.write(f"outputs {path}\n")
+        worker.stdin.flush()
+        if worker.stdout.readline().strip() != "written":
+            raise RuntimeError(f"the {label} worker did not write its outputs")
+        with open(path, "rb") as stream:
+            outputs.append(pickle.load(stream))
         worker.stdin.close()
         worker.wait()
     print(f"hinfsyn on the paper's plant, best of {calls} calls (CPU ms), alternated {rounds} times")
@@ -241,6 +300,10 @@ def alternate_against(tree, rounds, calls):
     olds, news = [a for a, _ in pairs], [b for _, b in pairs]
     print(f"best old {min(olds):.3f} ms, best new {min(news):.3f} ms: ratio of the bests {min(news) / min(olds):.3f}; "
           f"median of the pair ratios {statistics.median(b / a for a, b in pairs):.3f}")
+    differences = different_outputs(*outputs)
+    print("outputs on the four plants (gamma, achieved norm, peak, gamma_infeasible, abscissa, trials, K): "
+          + ("identical to the bit" if not differences else
+             "DIFFERENT in " + ", ".join(f"{plant}: {item}" for plant, item in differences)))
 
 
 def profile_phases(name, P, nmeas, ncon, repeats):
