@@ -23,7 +23,12 @@ BLAS runs single-threaded for both tools (OPENBLAS_NUM_THREADS=1 unless set): on
 shared 2-core machine, threaded BLAS on these small matrices is dominated by thread
 contention (we measured control.hinfsyn at 17 s instead of 0.5 s on the paper's plant).
 
-Run: python benchmarks/bench_hinf.py [--repeats N] [--profile-only]
+``--against TREE`` times only hinfsyn on the paper's plant, here and in another source tree
+(a worktree of main, say), alternated in two worker processes (the machine's speed drifts up
+to 2x within minutes, so old and new are compared in the same minutes), then compares what
+the two trees' hinfsyn return on the four plants, to the bit.
+
+Run: python benchmarks/bench_hinf.py [--repeats N] [--profile-only | --against TREE [--rounds R]]
 """
 
 from __future__ import annotations
@@ -138,9 +143,18 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=10,
                         help="timing repeats of each tool (the peer once if a run takes > 1 s)")
+    parser.add_argument("--against", metavar="TREE",
+                        help="only time hinfsyn on the paper's plant here and in the source tree TREE (e.g. "
+                             "a worktree of main), alternated in two worker processes, and print the pairs")
+    parser.add_argument("--rounds", type=int, default=30, help="alternations of --against (default 30)")
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--profile-only", action="store_true",
                         help="only the paper plant's ratio and the table of where the time goes")
     args = parser.parse_args()
+    if args.worker:
+        return timing_worker()
+    if args.against:
+        return alternate_against(args.against, args.rounds, args.repeats)
     from robustfdi.robust.plant import pitch_axis_plant
     import dkpy
 
@@ -164,6 +178,132 @@ def main():
     print(f"\nminimum time ratio {min(ratios):.1f}x (aim: >= 40x on the paper's plant)")
     profile_phases("Paper's pitch-axis plant", paper.P, paper.nmeas, paper.ncon, args.repeats)
     bench_freqresp(args.repeats)
+
+
+def timing_worker():
+    """Serve --against: read a count n per line, answer the best CPU time (ms) of n hinfsyn calls
+    on the paper's plant with the robustfdi this process imports."""
+    import sys
+    from robustfdi.robust.plant import pitch_axis_plant
+
+    paper = pitch_axis_plant()
+    for _ in range(20):
+        hinfsyn(paper.P, paper.nmeas, paper.ncon, rtol=RTOL)
+    print("ready", flush=True)
+    for line in sys.stdin:
+        if line.startswith("outputs "):
+            write_outputs(paper, line.split(" ", 1)[1].strip())
+            print("written", flush=True)
+            continue
+        seconds, _ = best_time(lambda: hinfsyn(paper.P, paper.nmeas, paper.ncon, rtol=RTOL), int(line),
+                               time.process_time)
+        print(f"{1e3 * seconds:.4f}", flush=True)
+
+
+def write_outputs(paper, path):
+    """Pickle to ``path`` what hinfsyn returns on the four plants of this benchmark (gamma,
+    achieved norm, peak frequency, gamma_infeasible, spectral abscissa, every trial, K's
+    arrays), or the error it raises, for --against's comparison of two trees."""
+    import pickle
+
+    import dkpy
+
+    distillation = dkpy.example_skogestad2006_p325()
+    plants = {"paper": (paper.P, paper.nmeas, paper.ncon),
+              "distillation": (control.ss(distillation["P"]), distillation["n_y"], distillation["n_u"]),
+              "printed eq. 36-37": (printed_eq36_plant().P, paper.nmeas, paper.ncon),
+              "D-scaled F-16": (dscaled_f16_plant(paper), paper.nmeas, paper.ncon)}
+    outputs = {}
+    for name, (P, nmeas, ncon) in plants.items():
+        try:
+            r = hinfsyn(P, nmeas, ncon, rtol=RTOL)
+        except Exception as failure:        # the comparison reports it, whatever it is
+            outputs[name] = {"error": f"{type(failure).__name__}: {failure}"}
+            continue
+        outputs[name] = {"gamma": r.gamma, "achieved_norm": r.achieved_norm, "peak_frequency": r.peak_frequency,
+                         "gamma_infeasible": r.gamma_infeasible, "abscissa": r.closed_loop_spectral_abscissa,
+                         "history": [t.to_dict() for t in r.history],
+                         **{name: np.asarray(getattr(r.K, name)) for name in "ABCD"}}
+    with open(path, "wb") as stream:
+        pickle.dump(outputs, stream)
+
+
+def different_outputs(old, new):
+    """The (plant, item) pairs where two write_outputs results differ (== on arrays, to the bit)."""
+    differences = []
+    for plant in old:
+        if old[plant].keys() != new[plant].keys():
+            differences.append((plant, "outcome"))
+            continue
+        for item, value in old[plant].items():
+            same = (np.array_equal(value, new[plant][item]) if isinstance(value, np.ndarray)
+                    else value == new[plant][item])
+            if not same:
+                differences.append((plant, item))
+    return differences
+
+
+def alternate_against(tree, rounds, calls):
+    """hinfsyn on the paper's plant in this source tree (new) and in ``tree`` (old), alternated:
+    two worker processes (PYTHONPATH=<tree>/src each), which in turn time the best of ``calls``
+    calls (CPU), ``rounds`` times, the order swapped every round, so that both see the same
+    minutes of a machine whose speed drifts.  Prints the pairs, the best of each and the median
+    of the pair ratios new/old; then whether the two trees' outputs on the four plants
+    (:func:`write_outputs`) are identical to the bit."""
+    import pickle
+    import statistics
+    import subprocess
+    import sys
+    import tempfile
+
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+    def start(root):
+        env = dict(os.environ, PYTHONPATH=os.path.join(root, "src"), OPENBLAS_NUM_THREADS="1")
+        worker = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--worker"], cwd=root, env=env,
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        if worker.stdout.readline().strip() != "ready":
+            raise RuntimeError(f"the timing worker in {root} did not start")
+        return worker
+
+    def ask(worker):
+        worker.stdin.write(f"{calls}\n")
+        worker.stdin.flush()
+        return float(worker.stdout.readline())
+
+    old, new = start(os.path.abspath(tree)), start(here)
+    pairs = []
+    for r in range(rounds):
+        if r % 2 == 0:
+            t_old = ask(old)
+            t_new = ask(new)
+        else:
+            t_new = ask(new)
+            t_old = ask(old)
+        pairs.append((t_old, t_new))
+    outputs = []
+    for worker, label in ((old, "old"), (new, "new")):
+        path = os.path.join(tempfile.mkdtemp(prefix="bench_hinf_"), f"{label}.pkl")
+        worker.stdin.write(f"outputs {path}\n")
+        worker.stdin.flush()
+        if worker.stdout.readline().strip() != "written":
+            raise RuntimeError(f"the {label} worker did not write its outputs")
+        with open(path, "rb") as stream:
+            outputs.append(pickle.load(stream))
+        worker.stdin.close()
+        worker.wait()
+    print(f"hinfsyn on the paper's plant, best of {calls} calls (CPU ms), alternated {rounds} times")
+    print(f"  old: {os.path.abspath(tree)}\n  new: {here}")
+    print(f"  {'old':>8} {'new':>8} {'new/old':>8}")
+    for t_old, t_new in pairs:
+        print(f"  {t_old:8.3f} {t_new:8.3f} {t_new / t_old:8.3f}")
+    olds, news = [a for a, _ in pairs], [b for _, b in pairs]
+    print(f"best old {min(olds):.3f} ms, best new {min(news):.3f} ms: ratio of the bests {min(news) / min(olds):.3f}; "
+          f"median of the pair ratios {statistics.median(b / a for a, b in pairs):.3f}")
+    differences = different_outputs(*outputs)
+    print("outputs on the four plants (gamma, achieved norm, peak, gamma_infeasible, abscissa, trials, K): "
+          + ("identical to the bit" if not differences else
+             "DIFFERENT in " + ", ".join(f"{plant}: {item}" for plant, item in differences)))
 
 
 def profile_phases(name, P, nmeas, ncon, repeats):

@@ -17,12 +17,15 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg.lapack import dgeev, dgesdd, dgesdd_lwork, dgesv, dsyevd, zgesdd, zgesdd_lwork, zgesv
 
-__all__ = ["solve", "complex_solve", "eigvals", "eigvalsh", "eigh", "singular_values", "svd", "condition_number"]
+__all__ = ["all_finite", "solve", "complex_solve", "eigvals", "eigvalsh", "eigh", "singular_values", "svd",
+           "condition_number", "frobenius_bound", "exceeds_norm", "condition_exceeds", "identity_minus",
+           "identity_plus"]
 
 
-def _finite(M):
-    """Whether every entry of M is finite (ndarray.all's reduction without its Python wrapper)."""
-    return bool(np.logical_and.reduce(np.isfinite(M), axis=None))
+def all_finite(M):
+    """Whether every entry of M is finite (a count of the finite entries: the verdict of
+    ``np.isfinite(M).all()`` without the reduction machinery, which costs microseconds here)."""
+    return np.count_nonzero(np.isfinite(M)) == M.size
 
 
 def solve(A, B):
@@ -64,9 +67,9 @@ def singular_values(M):
     an empty array for an empty M."""
     if M.size == 0:
         return np.zeros(0)
-    if not _finite(M):
+    if not all_finite(M):
         raise np.linalg.LinAlgError("SVD did not converge")
-    kind = "z" if np.iscomplexobj(M) else "d"
+    kind = "z" if M.dtype.kind == "c" else "d"
     routine = zgesdd if kind == "z" else dgesdd
     _, s, _, info = routine(M, compute_uv=0, lwork=_workspace(kind, *M.shape, 0))
     if info > 0:
@@ -79,7 +82,7 @@ def svd(M):
     ``np.linalg.svd(M)``'s values; numpy's own call for an empty M)."""
     if M.size == 0:
         return np.linalg.svd(M)
-    if not _finite(M):
+    if not all_finite(M):
         raise np.linalg.LinAlgError("SVD did not converge")
     U, s, Vt, info = dgesdd(M, compute_uv=1, full_matrices=1, lwork=_workspace("d", *M.shape, 1))
     if info > 0:
@@ -89,9 +92,38 @@ def svd(M):
 
 def condition_number(M):
     """2-norm condition number s_max / s_min of the nonempty square M as ``np.linalg.cond(M)``
-    forms it (inf where s_min is 0)."""
+    forms it (inf where s_min is 0).
+
+    A finite 1 x 1 M (the loop of a single-input controller) has the one singular value |m|,
+    so the value is 1, or inf for m = 0, without the SVD; a non-finite one goes to the SVD,
+    which raises as numpy's does."""
+    if M.shape == (1, 1):
+        magnitude = abs(M[0, 0])
+        if magnitude < np.inf:
+            return 1.0 if magnitude > 0 else float("inf")
     s = singular_values(M)
     return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+
+
+def frobenius_bound(M, margin=1e-12):
+    """||M||_F (1 + margin): at least the largest of :func:`singular_values` (0 for an empty M).
+
+    ||M||_2 <= ||M||_F, and the computed largest singular value and sum of squares lie within
+    a few hundred eps of the exact ones for the matrices here (sizes below ~100), far inside
+    ``margin`` (1e-12): a number above the bound exceeds the SVD's value, so a test
+    ``x > ||M||_2`` that x passes against the bound needs no SVD and has the SVD's verdict."""
+    if M.size == 0:
+        return 0.0
+    squares = M.real * M.real + M.imag * M.imag if M.dtype.kind == "c" else M * M
+    return float(np.sqrt(np.add.reduce(squares, axis=None))) * (1.0 + margin)
+
+
+def exceeds_norm(value, M):
+    """``value > ||M||_2`` (the largest of :func:`singular_values`, 0 for an empty M), the SVD's
+    verdict to the bit; the SVD only where :func:`frobenius_bound` does not settle it."""
+    if M.size == 0:
+        return value > 0.0
+    return value > frobenius_bound(M) or value > singular_values(M)[0]
 
 
 def eigvals(A):
@@ -99,7 +131,7 @@ def eigvals(A):
     order of ``np.linalg.eigvals``, and its LinAlgError on non-finite entries."""
     if A.shape[0] == 0:
         return np.zeros(0, dtype=complex)
-    if not _finite(A):
+    if not all_finite(A):
         raise np.linalg.LinAlgError("Array must not contain infs or NaNs")
     real, imag, _, _, info = dgeev(A, compute_vl=0, compute_vr=0)
     if info > 0:
@@ -122,3 +154,47 @@ def _symmetric(S, compute_v):
     if info > 0:
         raise np.linalg.LinAlgError("Eigenvalues did not converge")
     return w, V
+
+
+def condition_exceeds(M, limit, *, trust_limit=1e10):
+    """``s_max > limit s_min`` for the singular values of the nonempty square M (the SVD's
+    verdict to the bit), with the SVD only where the bound ||M||_F ||M^-1||_F >= cond(M) does
+    not settle it.
+
+    M^-1 comes from an LU solve (dgesv); where the bound is at most min(limit / 2,
+    trust_limit) (1e10), the inverse's relative error (about n eps cond(M), below 1e-3 for n
+    up to ~100) and the SVD's (the same order for s_min) cannot bring the SVD's ratio to limit,
+    so the verdict is False; otherwise (or where the LU finds M singular) the SVD decides."""
+    if M.shape[0] == M.shape[1] and M.size:
+        try:
+            inverse = solve(M, np.eye(M.shape[0]))
+        except np.linalg.LinAlgError:
+            inverse = None
+        if inverse is not None:
+            bound = frobenius_bound(M, 0.0) * frobenius_bound(inverse, 0.0)
+            if bound <= min(0.5 * limit, trust_limit):
+                return False
+    s = singular_values(M)
+    return bool(s[0] > limit * s[-1])
+
+
+def _diagonal(M):
+    """The diagonal of each trailing square matrix of the fresh C-ordered M, as a writable view."""
+    n = M.shape[-1]
+    return M.reshape(M.shape[:-2] + (n * n,))[..., ::n + 1]
+
+
+def identity_minus(M, scale=1.0):
+    """``scale * np.eye(n) - M`` for a square M or a stack (..., n, n), real or complex, scale
+    > 0: the same numbers (0 - m off the diagonal, scale - m on it) without forming I."""
+    out = np.subtract(0.0, M)
+    _diagonal(out)[...] += scale
+    return out
+
+
+def identity_plus(M):
+    """``np.eye(n) + M`` for a square M or a stack (..., n, n): the same numbers (0 + m off the
+    diagonal, 1 + m on it) without forming I."""
+    out = np.add(M, 0.0)
+    _diagonal(out)[...] += 1.0
+    return out

@@ -17,11 +17,14 @@ filters), so they take and return :class:`control.StateSpace` objects.
 
 from __future__ import annotations
 
+import math
+
 import control
 import numpy as np
 
 from robustfdi.errors import ConvergenceError, InputError
-from robustfdi.robust.hinf_lapack import complex_solve, condition_number, eigvals, singular_values, solve
+from robustfdi.robust.hinf_lapack import (complex_solve, condition_exceeds, condition_number, eigvals, exceeds_norm,
+                                         identity_minus, singular_values, solve)
 from robustfdi.robust.frequency_response import (  # noqa: F401  (freqresp: re-exported)
     balanced_realization as _balanced,
     estimated_response,
@@ -38,11 +41,16 @@ __all__ = ["freqresp", "hinf_norm", "linf_norm", "cross_checked_hinf_norm", "cro
            "lft_lower_response"]
 
 
+def _lu_responses(A, B, C, D, w) -> np.ndarray:
+    """D + C (jw I - A)^-1 B at each w by LU solves, shape (len(w), ny, nu)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return D + strictly_proper_response(A, B, C, 1j * np.asarray(w, dtype=float), "lu", 0.0)
+
+
 def _max_singular_values(A, B, C, D, w, few=4) -> np.ndarray:
     """sigma_max(D + C (jw I - A)^-1 B) at each w, by LU solves (up to ``few`` points, one
     SVD call each: numpy's batched values without its overhead)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        G = D + strictly_proper_response(A, B, C, 1j * np.asarray(w, dtype=float), "lu", 0.0)
+    G = _lu_responses(A, B, C, D, w)
     if G.shape[0] <= few:
         return _largest_singular_values(G)
     return np.linalg.svd(G, compute_uv=False)[:, 0]
@@ -80,9 +88,12 @@ def _starting_frequencies(poles: np.ndarray) -> np.ndarray:
 def _hamiltonian_eigenvalues(A, B, C, D, gamma):
     """Eigenvalues of the Hamiltonian of :func:`_imaginary_axis_frequencies` at gamma."""
     n, nu, ny = A.shape[0], B.shape[1], C.shape[0]
-    R = D.T @ D - gamma**2 * np.eye(nu)
-    S = D @ D.T - gamma**2 * np.eye(ny)
-    Rinv_DtC_Bt = solve(R, np.hstack([D.T @ C, B.T]))     # [R^-1 D'C, R^-1 B'] (dgesv: numpy's values)
+    # D'D - gamma^2 I and D D' - gamma^2 I by a diagonal update in place (the same numbers:
+    # the identity's zeros subtract 0 off the diagonal)
+    R, S = D.T @ D, D @ D.T
+    R.flat[::nu + 1] -= gamma**2
+    S.flat[::ny + 1] -= gamma**2
+    Rinv_DtC_Bt = solve(R, np.concatenate((D.T @ C, B.T), axis=1))     # [R^-1 D'C, R^-1 B'] (dgesv: numpy's values)
     F = A - B @ Rinv_DtC_Bt[:, :n]
     # assembled in place: np.block costs a sizeable part of the eigenvalues at n = 26
     H = np.empty((2 * n, 2 * n))
@@ -114,13 +125,38 @@ def _imaginary_axis_frequencies(A, B, C, D, gamma, axis_tol, spectrum=None):
     eig = _hamiltonian_eigenvalues(A, B, C, D, gamma)
     if spectrum is not None:
         spectrum.append(eig)
+    return _axis_crossings(eig, axis_tol)
+
+
+def _axis_crossings(eig, axis_tol):
+    """|Im lambda| (sorted, unique) of the eigenvalues of a Hamiltonian spectrum that
+    :func:`_imaginary_axis_frequencies` counts as on the axis."""
     on_axis = np.abs(eig.real) <= axis_tol * np.maximum(1.0, np.abs(eig))
+    if not np.count_nonzero(on_axis) and _mirrors_found(eig):
+        return np.zeros(0)
     distance = np.abs(eig[None, :] + eig.conj()[:, None])    # |lambda_j - (-conj(lambda_i))|
     np.fill_diagonal(distance, np.inf)
     candidates = on_axis | (distance.min(axis=1) > np.abs(eig.real))      # or the mirror is missing
     if not np.logical_or.reduce(candidates):
         return np.zeros(0)          # np.unique's value on no candidate, without its cost
     return np.unique(np.abs(eig[candidates].imag))
+
+
+def _mirrors_found(eig) -> bool:
+    """Whether every eigenvalue (none with Re = 0) has, in the other half-plane, an eigenvalue
+    closer than |Re lambda| to its mirror image -conj(lambda).
+
+    The nearest mirror candidate over the other half-plane only is at least the nearest over
+    all other eigenvalues, so where this holds no eigenvalue is a candidate of
+    :func:`_imaginary_axis_frequencies` by a missing mirror (the same verdict as its full
+    matrix, from a quarter of it); where it fails the full matrix decides."""
+    left = eig.real < 0.0
+    stable, rest = eig[left], eig[~left]
+    if stable.size == 0 or rest.size == 0:
+        return False
+    distance = np.abs(rest[:, None] + stable.conj()[None, :])
+    return (np.count_nonzero(np.minimum.reduce(distance, axis=0) < np.abs(stable.real)) == stable.size
+            and np.count_nonzero(np.minimum.reduce(distance, axis=1) < np.abs(rest.real)) == rest.size)
 
 
 def linf_norm(sys, *, rtol: float = 1e-8, axis_tol: float = 1e-7, max_iter: int = 100,
@@ -428,9 +464,9 @@ def _cross_checked_norms(A, B, C, D, dt, channels, *, rtol=1e-8, axis_tol=1e-7, 
     if poles is None:
         poles = np.linalg.eigvals(A)
     Ab, Bb, Cb = _balanced(A, B, C)
-    sigma = singular_values(Ab)      # cond(Ab) as np.linalg.cond forms it
-    trusted = not (np.any(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles)))
-                   or sigma[0] > max_cond * sigma[-1])
+    # the SVD's verdict on cond(Ab) > max_cond, its SVD only where ||Ab||_F ||Ab^-1||_F leaves it open
+    trusted = not (np.count_nonzero(poles.real >= -axis_tol * np.maximum(1.0, np.abs(poles)))
+                   or condition_exceeds(Ab, max_cond))
     results = []
     for rows, columns in channels:
         Bs, Cs, Ds = B[:, columns], C[rows], D[rows][:, columns]
@@ -477,15 +513,17 @@ def _checked_peak(Ab, Bb, Cb, D, value, w0, *, rtol, axis_tol, agree_tol, near_a
     frequency; on a well-placed claim the check costs one Hamiltonian eigenvalue problem
     and a few LU solves.
     """
-    # sigma_max(D) as np.linalg.norm(D, 2) forms it, without its dispatch
-    sigma_d = float(singular_values(D)[0]) if D.size else 0.0
-    if not (np.isfinite(w0) and np.isfinite(value)) or value <= sigma_d:
+    # value > sigma_max(D) (np.linalg.norm(D, 2)'s value; its SVD only where ||D||_F does not settle it)
+    if not (math.isfinite(w0) and math.isfinite(value)) or not exceeds_norm(value, D):
         return None
-    starts = np.array([w0, 0.0])
-    sigmas = _max_singular_values(Ab, Bb, Cb, D, starts)
-    if not abs(sigmas[0] - value) <= agree_tol * value:
+    at_w0, at_zero = _lu_responses(Ab, Bb, Cb, D, [w0, 0.0])
+    start, start_w = float(singular_values(at_w0)[0]) if at_w0.size else 0.0, float(w0)
+    if not abs(start - value) <= agree_tol * value:
         return None
-    start, start_w = float(np.max(sigmas)), float(starts[np.argmax(sigmas)])
+    if not exceeds_norm(start, at_zero):       # sigma_max(G(0)) may be the larger (rarely: its SVD)
+        zero = float(singular_values(at_zero)[0])
+        if zero > start:
+            start, start_w = zero, 0.0
     spectrum = []
     peak, peak_w = _bruinsma_steinbuch(Ab, Bb, Cb, D, start, start_w, rtol, axis_tol, 100, spectrum)
     if peak > start * (1.0 + agree_tol):
@@ -517,7 +555,7 @@ def _lft_lower_response(plant, controller, nmeas, ncon, w, few=4):
     Pw, Kw = response(*plant), response(*controller)
     nz, nw = plant[2].shape[0] - nmeas, plant[1].shape[1] - ncon
     P11, P12, P21, P22 = Pw[:, :nz, :nw], Pw[:, :nz, nw:], Pw[:, nz:, :nw], Pw[:, nz:, nw:]
-    loop = np.eye(nmeas) - P22 @ Kw
+    loop = identity_minus(P22 @ Kw)
     if loop.shape[0] <= few:
         closing = np.empty(P21.shape, dtype=complex)
         for k in range(loop.shape[0]):
@@ -559,19 +597,19 @@ def _lft_lower(A, B, C, D, Ak, Bk, Ck, Dk, nmeas, ncon):
     B1, B2 = B[:, :nw], B[:, nw:]
     C1, C2 = C[:nz], C[nz:]
     D11, D12, D21, D22 = D[:nz, :nw], D[:nz, nw:], D[nz:, :nw], D[nz:, nw:]
-    loop = np.eye(ncon) - Dk @ D22
+    loop = identity_minus(Dk @ D22)
     if loop.size and condition_number(loop) > 1e12:       # np.linalg.cond's value
         raise InputError("the loop is ill posed: I - DK D22 is singular")
     # u = M (DK C2 x + CK xK + DK D21 w), M = (I - DK D22)^-1, one solve for the three
     n, nk = A.shape[0], Ak.shape[0]
-    Mu = solve(loop, np.hstack([Dk @ C2, Ck, Dk @ D21]))
+    Mu = solve(loop, np.concatenate((Dk @ C2, Ck, Dk @ D21), axis=1))
     Mu_x, Mu_xk, Mu_w = Mu[:, :n], Mu[:, n:n + nk], Mu[:, n + nk:]
     # y = C2 x + D21 w + D22 u
     Y_x, Y_xk, Y_w = C2 + D22 @ Mu_x, D22 @ Mu_xk, D21 + D22 @ Mu_w
     # assembled in place (np.block costs as much as the rest of the LFT here)
     Acl = np.empty((n + nk, n + nk))
     Acl[:n, :n], Acl[:n, n:], Acl[n:, :n], Acl[n:, n:] = A + B2 @ Mu_x, B2 @ Mu_xk, Bk @ Y_x, Ak + Bk @ Y_xk
-    Bcl = np.vstack([B1 + B2 @ Mu_w, Bk @ Y_w])
-    Ccl = np.hstack([C1 + D12 @ Mu_x, D12 @ Mu_xk])
+    Bcl = np.concatenate((B1 + B2 @ Mu_w, Bk @ Y_w))
+    Ccl = np.concatenate((C1 + D12 @ Mu_x, D12 @ Mu_xk), axis=1)
     Dcl = D11 + D12 @ Mu_w
     return Acl, Bcl, Ccl, Dcl
