@@ -30,23 +30,25 @@ _TINY = 1e-300
 _SQUARES_NORMAL = 1e-140
 
 
-def block_norms(v: np.ndarray, starts: np.ndarray, block_of: np.ndarray) -> np.ndarray:
-    """(nw, b) Euclidean norms of the blocks of the rows of v (block k starts at ``starts[k]``;
-    ``block_of`` maps each entry to its block), scaled first where a square would underflow.
+def block_norms(structure: BlockStructure, v: np.ndarray, side: str) -> np.ndarray:
+    """(nw, b) Euclidean norms of the blocks of the rows of v (the structure's ``side``, "in"
+    for ΣC-vectors, "out" for ΣR-vectors), scaled first where a square would underflow.
 
     The power iteration drives the components of weakly coupled blocks towards zero
     geometrically (1e-18 per step for the distillation column's order-0 controller); a
     plain sqrt(Σ|v|²) of entries near 1e-160 squares them into the subnormal range and
     loses up to 4 digits, so a "unit" block came out with norm 1.00037 (issue 4).
     """
-    n = np.sqrt(np.add.reduceat(v.real ** 2 + v.imag ** 2, starts, axis=1))
+    n = np.sqrt(structure.block_sums(v.real ** 2 + v.imag ** 2, side))
     small = n < _SQUARES_NORMAL
     if np.any(small):
+        starts = structure.in_starts if side == "in" else structure.out_starts
+        block_of = structure.in_block if side == "in" else structure.out_block
         big = np.maximum.reduceat(np.abs(v), starts, axis=1)
         # blocks below _TINY count as zero for every caller: left unscaled (1/big would overflow)
         safe = np.where(big > _TINY, big, 1.0)
         scaled = v / safe[:, block_of]
-        rescaled = safe * np.sqrt(np.add.reduceat(scaled.real ** 2 + scaled.imag ** 2, starts, axis=1))
+        rescaled = safe * np.sqrt(structure.block_sums(scaled.real ** 2 + scaled.imag ** 2, side))
         n = np.where(small, rescaled, n)
     return n
 
@@ -75,8 +77,8 @@ def _unit_blocks(v, nrm, starts, block_of, full):
 def structured_unitary(structure: BlockStructure, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     """The (nw, ΣR, ΣC) structured Q aligning Q b with w block by block (σ̄(Q) = 1)."""
     st = structure
-    bh = _unit_blocks(b, block_norms(b, st.in_starts, st.in_block), st.in_starts, st.in_block, st.full)
-    wh = _unit_blocks(w, block_norms(w, st.out_starts, st.out_block), st.out_starts, st.out_block, st.full)
+    bh = _unit_blocks(b, block_norms(st, b, "in"), st.in_starts, st.in_block, st.full)
+    wh = _unit_blocks(w, block_norms(st, w, "out"), st.out_starts, st.out_block, st.full)
     Q = wh[:, :, None] * np.conj(bh)[:, None, :]
     np.multiply(Q, st.full_mask, out=Q)
     if not np.all(st.full):
@@ -104,22 +106,22 @@ def spectral_lower_bound(M: np.ndarray, Q: np.ndarray, *, real_eigenvalue: bool 
     return best, lam_best
 
 
-def _block_grams(X: np.ndarray, starts: np.ndarray) -> np.ndarray:
+def _block_grams(structure: BlockStructure, X: np.ndarray, side: str) -> np.ndarray:
     """Per block, the Gram matrix of the two columns of X (nw, n, 2) restricted to the
-    block's rows (blocks start at ``starts``), as (nw, b, 4) real parts
+    block's rows (the structure's ``side``), as (nw, 4, b) real parts
     ``[|x₀|², |x₁|², Re x₀ᴴx₁, Im x₀ᴴx₁]``: all blocks in one reduction."""
     x0, x1 = X[:, :, 0], X[:, :, 1]
     cross = np.conj(x0) * x1
-    parts = np.stack([x0.real ** 2 + x0.imag ** 2, x1.real ** 2 + x1.imag ** 2, cross.real, cross.imag], axis=2)
-    return np.add.reduceat(parts, starts, axis=1)
+    parts = np.stack([x0.real ** 2 + x0.imag ** 2, x1.real ** 2 + x1.imag ** 2, cross.real, cross.imag], axis=1)
+    return structure.block_sums(parts, side)
 
 
 def _pauli_coefficients(structure: BlockStructure, U2: np.ndarray, V2: np.ndarray):
     """(h0, h) (nw, b), (nw, b, 3) with H_i = h0_i I + h_i·(σx, σy, σz) for the Hermitian 2×2
     ``H_i = U₂,iᴴU₂,i − V₂,iᴴV₂,i`` of every block i (batched)."""
-    H = _block_grams(U2, structure.in_starts) - _block_grams(V2, structure.out_starts)
-    h0 = 0.5 * (H[:, :, 0] + H[:, :, 1])
-    h = np.stack([H[:, :, 2], -H[:, :, 3], 0.5 * (H[:, :, 0] - H[:, :, 1])], axis=2)
+    H = _block_grams(structure, U2, "in") - _block_grams(structure, V2, "out")
+    h0 = 0.5 * (H[:, 0] + H[:, 1])
+    h = np.stack([H[:, 2], -H[:, 3], 0.5 * (H[:, 0] - H[:, 1])], axis=2)
     return h0, h
 
 
@@ -361,8 +363,8 @@ def _aligned(structure: BlockStructure, b: np.ndarray, w: np.ndarray):
     is e₁); repeated block: a_i = q_i b_i, η_i = q̄_i w_i.
     """
     st = structure
-    nb_ = block_norms(b, st.in_starts, st.in_block)
-    nw_ = block_norms(w, st.out_starts, st.out_block)
+    nb_ = block_norms(st, b, "in")
+    nw_ = block_norms(st, w, "out")
     ratio_a = np.divide(nb_, nw_, out=np.zeros_like(nb_), where=nw_ > _TINY)
     ratio_e = np.divide(nw_, nb_, out=np.zeros_like(nb_), where=nb_ > _TINY)
     a = w * ratio_a[:, st.out_block]

@@ -59,7 +59,7 @@ class DScaling:
         """Gradient of a scalar-scaled x from the diagonals of Pl (nw, ΣC) and Pr (nw, ΣR):
         per block ``Σ_rows Pl_rr − Σ_cols Pr_cc`` (see :meth:`gradient`)."""
         st = self.structure
-        return np.add.reduceat(left_diag, st.in_starts, axis=1) - np.add.reduceat(right_diag, st.out_starts, axis=1)
+        return st.block_sums(left_diag, "in") - st.block_sums(right_diag, "out")
 
     def blocks_of(self, x: np.ndarray) -> list:
         """Per block: (nw,) positive scalars (full) or (nw, N, N) lower-triangular L."""
@@ -233,7 +233,8 @@ def osborne_start(structure: BlockStructure, M: np.ndarray, *, sweeps: int = 12)
     """
     st = structure
     power = M.real ** 2 + M.imag ** 2
-    power = np.add.reduceat(np.add.reduceat(power, st.in_starts, axis=1), st.out_starts, axis=2)
+    # rows of a block summed first, then its columns (as two reduceats along axes 1 and 2)
+    power = st.block_sums(st.block_sums(np.swapaxes(power, 1, 2), "in").swapaxes(1, 2), "out")
     b = power.shape[1]
     power = power * (1.0 - np.eye(b))
     into = [np.ascontiguousarray(power[:, i, :]) for i in range(b - 1)]

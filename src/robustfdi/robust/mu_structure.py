@@ -92,13 +92,16 @@ class BlockStructure:
         whether it is a full block; ``out_to_in`` / ``in_to_out``: on a repeated block the
         k-th column of M pairs with its k-th row (elsewhere 0, masked out by ``full``);
         ``full_mask`` (ΣR×ΣC): the entries of Δ inside full blocks; ``repeated_pairs``
-        (ΣR×ΣC): the identity on the repeated blocks.
+        (ΣR×ΣC): the identity on the repeated blocks; ``in_members`` (ΣC×b) / ``out_members``
+        (ΣR×b): 1 where a row / column belongs to a block (:meth:`block_sums`).
         """
         blocks = self.blocks
         self.in_block = np.concatenate([np.full(b.n_in, k) for k, b in enumerate(blocks)])
         self.out_block = np.concatenate([np.full(b.n_out, k) for k, b in enumerate(blocks)])
         self.in_starts = np.array([b.rows.start for b in blocks])
         self.out_starts = np.array([b.cols.start for b in blocks])
+        self.in_members = (self.in_block[:, None] == np.arange(len(blocks))).astype(float)
+        self.out_members = (self.out_block[:, None] == np.arange(len(blocks))).astype(float)
         self.full = np.array([b.kind == FULL for b in blocks])
         self.real = np.array([b.kind == REAL_SCALAR for b in blocks])
         self.out_to_in = np.zeros(self.n_out, dtype=int)
@@ -147,6 +150,18 @@ class BlockStructure:
             bad = int(np.flatnonzero(~np.all(np.isfinite(batch), axis=(1, 2)))[0])
             raise InputError(f"M has non-finite entries (first at batch index {bad})")
         return batch
+
+    def block_sums(self, values: np.ndarray, side: str) -> np.ndarray:
+        """Per-block sums along the last axis of real ``values`` (…, ΣC) (``side="in"``) or
+        (…, ΣR) (``"out"``): ``np.add.reduceat`` at the block starts, computed as one product
+        with the 0/1 membership matrix (a BLAS call, several times faster than ``reduceat``
+        on the batch's short rows).  Equal to the sequential sum to the bit for blocks of
+        one or two entries (x·1 and x·0 are exact, and so is one addition); for longer
+        blocks the order of the additions may differ (rounding).  ``values`` must be finite
+        (0·inf would spread to the other blocks)."""
+        members = self.in_members if side == "in" else self.out_members
+        flat = values.reshape(-1, values.shape[-1])
+        return (flat @ members).reshape(values.shape[:-1] + (members.shape[1],))
 
     def assemble(self, parts, side: str) -> np.ndarray:
         """Block-diagonal matrix from per-block parts (each (nw,) scalars or (nw, N, N)).
