@@ -23,8 +23,8 @@ from robustfdi.robust.allocator import warm_allocator
 from robustfdi.robust.mu_lower import complex_power_iteration, leading_singular
 from robustfdi.robust.mu_lower_certificate import certified_lower
 from robustfdi.robust.mu_lower_mixed import mixed_lower_bound
-from robustfdi.robust.mu_structure import BlockStructure
-from robustfdi.robust.mu_scaling import DScaling, GScaling, diagonally_scaled, osborne_start, perron_start
+from robustfdi.robust.mu_structure import BlockStructure, block_structure
+from robustfdi.robust.mu_scaling import DScaling, GScaling, d_scaling, diagonally_scaled, osborne_start, perron_start
 from robustfdi.robust.mu_upper import minimize_dscaled_norm, subspace_candidate
 from robustfdi.robust.mu_upper_mixed import dg_matrix, minimize_dg_bound, ynd_certificate
 
@@ -107,7 +107,7 @@ def _complex_upper(st: BlockStructure, M: np.ndarray, rtol: float, gap_rtol: flo
 
     Structures of full and 1×1 blocks start from the block Osborne balancing
     (:func:`osborne_start`, elementwise and cheap), the others from the Perron scalings."""
-    scaling = DScaling(st)
+    scaling = d_scaling(st)
     if scaling.scalar:
         x0 = osborne_start(st, M)
     else:
@@ -235,7 +235,7 @@ def mussv(M, blocks, *, upper_rtol: float = 1e-14, gap_rtol: float = 1e-11, lowe
     Raises InputError on a malformed structure or M, VerificationError if an upper-bound
     certificate fails or the bounds cross (both would be bugs).
     """
-    st = BlockStructure(blocks)
+    st = block_structure(blocks)
     Mb = st.check_matrix(M)
     warm_allocator()                 # the batch's temporaries are not page-faulted in anew per call
     # μ(sM) = s μ(M) for s > 0: work on max|M_ij| = 1 so that nothing under- or overflows
@@ -256,7 +256,7 @@ def _bounds(st, Mb, *, upper_rtol, gap_rtol, lower_iterations, lower_starts, ver
     """mussv on a validated batch: (upper, lower, D_L, D_R, D_blocks, G, Delta, lower_fallback)."""
     nw = Mb.shape[0]
     # real blocks first treated as complex scalars: a valid (larger) bound and the start
-    cst = BlockStructure([[abs(r), c] for r, c in st.rows.tolist()]) if st.has_real else st
+    cst = block_structure([[abs(r), c] for r, c in st.rows.tolist()]) if st.has_real else st
     # with real blocks the complex scalings only start the D-G search, which ended worse
     # from the certified early stop's point of the flat optimal set (distillation, mixed:
     # 2.3e-8 above ab13md instead of 1.5e-8): run the complex optimization to its end there

@@ -191,16 +191,19 @@ def _bloch_vector_reduced(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float = 1
         n[k] = _rank_two_point(h0[k], h[k], cross[k], gram[k])
     if np.any(one):
         k = np.flatnonzero(one)
-        hk = h[k]
-        d = hk[np.arange(k.size), np.argmax(norms[k], axis=1)]
+        hk, cross_k = take_rows(h, k), take_rows(cross, k)     # no copies where k is every row
+        d = hk[np.arange(k.size), np.argmax(take_rows(norms, k), axis=1)]
         d = d / np.sqrt(sq(d))[:, None]
         p = np.einsum("kbj,kj->kb", hk, d)
-        n0 = d * (np.sum(p * -h0[k], axis=1) / sq(p))[:, None]
+        n0 = d * (np.sum(p * -take_rows(h0, k), axis=1) / sq(p))[:, None]
         # a×c (the SVD's third direction where S₂ > 0) taken orthogonal to d: for nearly
         # parallel planes it carries rounding noise along d
-        z = cross[k] - np.sum(cross[k] * d, axis=1)[:, None] * d
+        z = cross_k - np.sum(cross_k * d, axis=1)[:, None] * d
         zz = sq(z)
-        z = np.where((zz > _TINY)[:, None], z / np.sqrt(np.maximum(zz, _TINY))[:, None], _unit_normal(d))
+        z = z / np.sqrt(np.maximum(zz, _TINY))[:, None]
+        vanished = np.flatnonzero(zz <= _TINY)
+        if vanished.size:
+            z[vanished] = _unit_normal(d[vanished])
         n[k] = _onto_sphere(n0, z, np.ones(k.size, dtype=bool))
     rest = np.flatnonzero(~two & ~one)
     if rest.size:

@@ -22,11 +22,13 @@ the whole active batch plus ``O(b²)`` small matrix products.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from robustfdi.robust.mu_bfgs import PARAMETER_LIMIT
 from robustfdi.robust.mu_lower import gram_eigh
-from robustfdi.robust.mu_scaling import DScaling
+from robustfdi.robust.mu_scaling import DScaling, d_scaling
 
 __all__ = ["newton_dscaled_norm", "batched_newton"]
 
@@ -121,6 +123,12 @@ class _ScaledGram:
         grad = grad_F / (t * F[:, None])
         hess = hess_F / (t * F[:, None, None]) - t * grad[:, :, None] * grad[:, None, :]
         return grad, hess
+
+
+@lru_cache(maxsize=64)
+def _scaled_gram(structure) -> _ScaledGram:
+    """The :class:`_ScaledGram` of a structure, built once (~17 µs of index arrays a call)."""
+    return _ScaledGram(d_scaling(structure))
 
 
 # The Newton direction floors the Hessian's eigenvalues at this fraction of the largest.
@@ -296,7 +304,7 @@ def newton_dscaled_norm(scaling: DScaling, M, x0, *, sharpness, max_newton: int 
     iteration does.  ``check_first``: see :func:`batched_newton`.  ``start_eigen``: the Gram
     eigendecomposition (:func:`robustfdi.robust.mu_lower.gram_eigh`) of the scaled matrix at
     x0, reused by the ``check_first`` evaluation where x0's last scaling is already 1."""
-    gram = _ScaledGram(scaling)
+    gram = _scaled_gram(scaling.structure)
     x = x0 - x0[:, -1:]
     if gram.S.shape[0] == 0:          # one block: nothing to scale
         A = scaling.scaled(M, x)

@@ -12,12 +12,13 @@ use (no block assembly, no inverses; Packard & Doyle 1993, sec. 9, for the D-sca
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from robustfdi.robust.mu_structure import REAL_SCALAR, BlockStructure
 
-__all__ = ["DScaling", "GScaling", "perron_start", "osborne_start", "diagonally_scaled"]
+__all__ = ["DScaling", "d_scaling", "GScaling", "perron_start", "osborne_start", "diagonally_scaled"]
 
 
 @dataclass
@@ -125,6 +126,13 @@ class DScaling:
             else:
                 x[:, p] = np.log(col)
         return x
+
+
+@lru_cache(maxsize=64)
+def d_scaling(structure: BlockStructure) -> DScaling:
+    """``DScaling(structure)``, one per structure instance (its offsets cost ~30 µs a call,
+    several calls per ``mussv``; neither is modified after construction)."""
+    return DScaling(structure)
 
 
 def diagonally_scaled(M: np.ndarray, d_left: np.ndarray, d_right: np.ndarray) -> np.ndarray:

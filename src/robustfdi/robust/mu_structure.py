@@ -20,12 +20,13 @@ on both sides.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from robustfdi.errors import InputError
 
-__all__ = ["BlockStructure", "FULL", "COMPLEX_SCALAR", "REAL_SCALAR"]
+__all__ = ["BlockStructure", "block_structure", "FULL", "COMPLEX_SCALAR", "REAL_SCALAR"]
 
 FULL = "full"
 COMPLEX_SCALAR = "complex scalar"
@@ -212,3 +213,22 @@ class BlockStructure:
                 out[:, i, j] = np.linalg.norm(sub, ord=2, axis=(1, 2)) if min(sub.shape[1:]) > 1 \
                     else np.sqrt(np.sum(np.abs(sub) ** 2, axis=(1, 2)))
         return out
+
+
+@lru_cache(maxsize=64)
+def _shared_structure(rows: tuple) -> BlockStructure:
+    return BlockStructure(rows)
+
+
+def block_structure(blocks) -> BlockStructure:
+    """``BlockStructure(blocks)``, one shared instance per integer row list: parsing and the
+    index arrays cost ~85 µs, a sizeable part of a batched ``mussv`` call, and a structure is
+    never modified after construction.  Anything that is not a 2-D integer array of rows
+    (where ``BlockStructure`` itself decides what is wrong) is parsed afresh."""
+    try:
+        rows = np.asarray(blocks)
+    except (TypeError, ValueError):
+        return BlockStructure(blocks)
+    if rows.ndim != 2 or rows.dtype.kind not in "iu":
+        return BlockStructure(blocks)
+    return _shared_structure(tuple(map(tuple, rows.tolist())))

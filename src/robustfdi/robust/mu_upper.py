@@ -35,7 +35,7 @@ from robustfdi.robust.mu_bfgs import batched_bfgs
 from robustfdi.robust.mu_lower import (eigen_score, gram_eigh, leading_singular, staged_candidates, structured_unitary,
                                        take_rows)
 from robustfdi.robust.mu_newton import newton_dscaled_norm
-from robustfdi.robust.mu_scaling import DScaling
+from robustfdi.robust.mu_scaling import DScaling, d_scaling
 from robustfdi.robust.mu_structure import BlockStructure
 
 __all__ = ["minimize_dscaled_norm", "subspace_candidate", "left_solve", "SHARPNESS",
@@ -175,7 +175,7 @@ def minimize_dscaled_norm(structure: BlockStructure, M: np.ndarray, x0: np.ndarr
     :func:`robustfdi.robust.mu_newton.newton_dscaled_norm` over ``newton_sharpness``,
     the others by BFGS (:func:`robustfdi.robust.mu_bfgs.batched_bfgs`) over ``sharpness``.
     """
-    scaling = DScaling(structure)
+    scaling = d_scaling(structure)
 
     def certified(idx, xs):
         Mi = take_rows(M, idx)

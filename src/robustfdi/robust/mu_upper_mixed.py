@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from robustfdi.robust.mu_bfgs import PARAMETER_LIMIT, batched_bfgs
-from robustfdi.robust.mu_scaling import DScaling, GScaling
+from robustfdi.robust.mu_scaling import DScaling, GScaling, d_scaling
 from robustfdi.robust.mu_structure import REAL_SCALAR, BlockStructure
 from robustfdi.robust.mu_newton import batched_newton
 from robustfdi.robust.mu_upper import NEWTON_SHARPNESS, SHARPNESS
@@ -161,7 +161,7 @@ def _newton_dg(structure, M, x0_d, y0, gunit, top0, sharpness):
     """The D-G minimization of :func:`minimize_dg_bound` by :func:`batched_newton` (scalar
     scalings, 1×1 real blocks), in units of the starting bound λ₀ and with G̃ = g_unit·sinh(y)
     (chain rule: ∂g/∂y = g_unit cosh y, ∂²g/∂y² = g_unit sinh y).  Returns (best λ_max, x_d, y)."""
-    dsc, gsc = DScaling(structure), GScaling(structure)
+    dsc, gsc = d_scaling(structure), GScaling(structure)
     dg = _DGNewton(dsc, gsc)
     scale0 = np.maximum(top0, 1e-300)
     nd = dsc.size
@@ -224,7 +224,7 @@ def minimize_dg_bound(structure: BlockStructure, M: np.ndarray, x0_d: np.ndarray
     Scalar scalings with 1×1 real blocks are optimized by damped Newton steps with the exact
     Hessian (:class:`_DGNewton`, over ``newton_sharpness``), the others by BFGS.
     """
-    dsc, gsc = DScaling(structure), GScaling(structure)
+    dsc, gsc = d_scaling(structure), GScaling(structure)
     nd = dsc.size
     g0 = np.zeros((x0_d.shape[0], gsc.size)) if g0 is None else g0
     x0 = np.concatenate([x0_d, g0], axis=1)
@@ -278,7 +278,7 @@ def ynd_certificate(structure: BlockStructure, M: np.ndarray, x_d: np.ndarray, g
     Hermitian; it commutes with Δ, which is all the bound needs.  Rows with β = 0 are returned
     with G = 0 and value 0 (the certificate is then λ_max(H) < 0 itself).
     """
-    dsc, gsc = DScaling(structure), GScaling(structure)
+    dsc, gsc = d_scaling(structure), GScaling(structure)
     st = structure
     P = dsc.blocks_of(x_d)     # the scalings exactly as optimized (G̃ refers to them)
     safe = np.where(beta > 0, beta, 1.0)
