@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from robustfdi.robust.mu_structure import BlockStructure
+from robustfdi.robust.mu_structure import BlockStructure, last_axis_sum
 
 __all__ = ["structured_unitary", "complex_power_iteration", "spectral_lower_bound", "singular_subspace_candidates",
-           "block_norms", "rayleigh_eigenpair", "accurate_rayleigh", "eigen_score", "leading_singular", "gram_eigh",
+           "block_norms", "rayleigh_eigenpair", "frobenius_norms", "accurate_rayleigh", "eigen_score", "leading_singular", "gram_eigh",
            "staged_candidates", "take_rows"]
 
 _TINY = 1e-300
@@ -143,7 +143,7 @@ def _bloch_vector_on_planes(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float =
 def _onto_sphere(n0: np.ndarray, z: np.ndarray, null_free: np.ndarray) -> np.ndarray:
     """n₀ + √(1 − |n₀|²) z where z is a unit null direction (``null_free``) and |n₀| < 1, else
     n₀/|n₀| (z where n₀ = 0 and no null direction)."""
-    norm0 = np.sqrt(np.sum(n0 ** 2, axis=1))
+    norm0 = np.sqrt(last_axis_sum(n0 ** 2))
     extend = null_free & (norm0 < 1.0)
     n = np.where(extend[:, None], n0 + np.sqrt(np.maximum(1.0 - norm0 ** 2, 0.0))[:, None] * z,
                  n0 / np.maximum(norm0, _TINY)[:, None])
@@ -158,7 +158,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _unit_normal(d: np.ndarray) -> np.ndarray:
     """A unit vector orthogonal to each row d (nw, 3): d × e_k for the axis least aligned with d."""
     z = _cross(d, np.eye(3)[np.argmin(np.abs(d), axis=1)])
-    return z / np.maximum(np.sqrt(np.sum(z * z, axis=1)), _TINY)[:, None]
+    return z / np.maximum(np.sqrt(last_axis_sum(z * z)), _TINY)[:, None]
 
 
 def _bloch_vector_reduced(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float = 1e-9) -> np.ndarray:
@@ -171,7 +171,7 @@ def _bloch_vector_reduced(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float = 1
     with d the unit direction of the largest row and p = h d, the null direction a×c (made
     orthogonal to d) where that is not zero, else any normal of d.  All-zero rows go to the SVD."""
     nw, b = h0.shape
-    sq = lambda v: np.sum(v * v, axis=-1)  # noqa: E731
+    sq = lambda v: last_axis_sum(v * v)  # noqa: E731
     if b == 3:
         a, c = h[:, 0], h[:, 1]
         cross = _cross(a, c)
@@ -195,10 +195,10 @@ def _bloch_vector_reduced(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float = 1
         d = hk[np.arange(k.size), np.argmax(take_rows(norms, k), axis=1)]
         d = d / np.sqrt(sq(d))[:, None]
         p = np.einsum("kbj,kj->kb", hk, d)
-        n0 = d * (np.sum(p * -take_rows(h0, k), axis=1) / sq(p))[:, None]
+        n0 = d * (last_axis_sum(p * -take_rows(h0, k)) / sq(p))[:, None]
         # a×c (the SVD's third direction where S₂ > 0) taken orthogonal to d: for nearly
         # parallel planes it carries rounding noise along d
-        z = cross_k - np.sum(cross_k * d, axis=1)[:, None] * d
+        z = cross_k - last_axis_sum(cross_k * d)[:, None] * d
         zz = sq(z)
         z = z / np.sqrt(np.maximum(zz, _TINY))[:, None]
         vanished = np.flatnonzero(zz <= _TINY)
@@ -233,7 +233,7 @@ def double_sigma_candidate(structure: BlockStructure, U: np.ndarray, V: np.ndarr
     n = np.empty((h0.shape[0], 3))
     if len(structure) <= 3:
         scale = np.maximum(np.max(np.abs(h), axis=(1, 2)), np.max(np.abs(h0), axis=1))
-        residual = np.maximum(np.abs(np.sum(h0, axis=1)), np.max(np.abs(np.sum(h, axis=1)), axis=1))
+        residual = np.maximum(np.abs(last_axis_sum(h0)), np.max(np.abs(np.sum(h, axis=1)), axis=1))
         summed = residual <= _PLANE_SUM_RTOL * np.maximum(scale, _TINY)
     else:
         summed = np.zeros(h0.shape[0], dtype=bool)
@@ -356,7 +356,7 @@ def take_rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
 
 def _normalized(v: np.ndarray) -> np.ndarray:
     """Rows of v scaled to unit norm (zero rows stay zero: only used inside iterations)."""
-    return v / np.maximum(np.sqrt(np.sum(v.real ** 2 + v.imag ** 2, axis=1)), _TINY)[:, None]
+    return v / np.maximum(np.sqrt(last_axis_sum(v.real ** 2 + v.imag ** 2)), _TINY)[:, None]
 
 
 def _aligned(structure: BlockStructure, b: np.ndarray, w: np.ndarray):
@@ -394,7 +394,7 @@ def rayleigh_eigenpair(M: np.ndarray, Q: np.ndarray, x: np.ndarray):
     y = _matvec(M, _matvec(Q, x))
     lam = np.sum(np.conj(x) * y, axis=1)
     r = y - lam[:, None] * x
-    return lam, np.sqrt(np.sum(r.real ** 2 + r.imag ** 2, axis=1))
+    return lam, np.sqrt(last_axis_sum(r.real ** 2 + r.imag ** 2))
 
 
 # An eigenvector estimate x of MQ whose residual ‖MQx − λx‖ is at most EIGEN_RTOL·|λ| gives
@@ -405,14 +405,21 @@ EIGEN_RTOL = 1e-13
 EIGEN_FLOOR = 1e-6
 
 
-def accurate_rayleigh(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, return_residual=False):
+def frobenius_norms(M: np.ndarray) -> np.ndarray:
+    """‖M‖_F of each matrix of the batch, in one pass (each row's own sum: the same value
+    whichever batch the row is in)."""
+    flat = np.ascontiguousarray(M).reshape(M.shape[0], -1).view(float)
+    return np.sqrt(np.einsum("ki,ki->k", flat, flat))
+
+
+def accurate_rayleigh(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, return_residual=False, frobenius=None):
     """(λ, accurate): the Rayleigh quotient of the eigenvector estimate x (unit rows) of MQ,
     and where it is an eigenvalue to rounding (residual test above); with
-    ``return_residual`` also the residual ‖MQx − λx‖."""
+    ``return_residual`` also the residual ‖MQx − λx‖.  ``frobenius``: the
+    :func:`frobenius_norms` of M where the caller has them."""
     lam, res = rayleigh_eigenpair(M, Q, x)
     mag = np.abs(lam)
-    flat = np.ascontiguousarray(M).reshape(M.shape[0], -1).view(float)
-    scale = np.sqrt(np.einsum("ki,ki->k", flat, flat))       # ‖M‖_F, one pass
+    scale = frobenius_norms(M) if frobenius is None else frobenius
     ok = (res <= EIGEN_RTOL * mag) & (mag >= EIGEN_FLOOR * scale)
     return (lam, ok, res) if return_residual else (lam, ok)
 
@@ -445,7 +452,8 @@ def _rayleigh_step(MQ, x, lam):
     return np.where(usable[:, None], _normalized(y), x)
 
 
-def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None, return_vectors=False):
+def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None, return_vectors=False,
+                frobenius=None):
     """(ρ-value, λ) per row, as :func:`spectral_lower_bound`: |λ| of an eigenvalue of MQ, the
     Rayleigh quotient of x where that is accurate (:func:`accurate_rayleigh`); where it is not,
     of x refined by up to ``_REFINE_STEPS`` Rayleigh quotient iteration steps
@@ -454,8 +462,10 @@ def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None
     (only on those rows).  With ``screen_rtol``, rows whose Rayleigh residual exceeds
     ``screen_rtol·|λ|`` (x far from an eigenvector: the vectors that built Q are not
     aligned) skip all that and get value 0, λ = 0.  ``return_vectors``: also return the
-    eigenvector estimates (refined where they were refined)."""
-    lam, ok, res = accurate_rayleigh(M, Q, x, return_residual=True)
+    eigenvector estimates (refined where they were refined).  ``frobenius``: the
+    :func:`frobenius_norms` of M where the caller has them."""
+    frobenius = frobenius_norms(M) if frobenius is None else frobenius
+    lam, ok, res = accurate_rayleigh(M, Q, x, return_residual=True, frobenius=frobenius)
     val = np.abs(lam)
     x = x.copy()
     rest = ~ok
@@ -465,14 +475,16 @@ def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None
         rest &= ~far
     tried = np.flatnonzero(rest & (val > 0))
     if tried.size:
-        MQ, vectors, shift = take_rows(M, tried) @ take_rows(Q, tried), x[tried], lam[tried]
+        Mt, Qt, frob_t = take_rows(M, tried), take_rows(Q, tried), frobenius[tried]
+        MQ, vectors, shift = Mt @ Qt, x[tried], lam[tried]
         pending = np.arange(tried.size)           # positions in ``tried`` not yet accurate
         for _ in range(_REFINE_STEPS):
             refined = _rayleigh_step(take_rows(MQ, pending), take_rows(vectors, pending), take_rows(shift, pending))
             if refined is None:
                 break
             rows = tried[pending]
-            lam_r, good = accurate_rayleigh(M[rows], Q[rows], refined)
+            lam_r, good = accurate_rayleigh(take_rows(Mt, pending), take_rows(Qt, pending), refined,
+                                            frobenius=frob_t[pending])
             good &= np.abs(lam_r) >= val[rows] * (1.0 - 1e-9)
             k = rows[good]
             lam[k], val[k], x[k] = lam_r[good], np.abs(lam_r[good]), refined[good]
@@ -528,7 +540,7 @@ def complex_power_iteration(structure: BlockStructure, M: np.ndarray, b0: np.nda
             y = _matvec(Ma, a)
             lam = np.sum(np.conj(ba) * y, axis=1)
             r = y - lam[:, None] * ba
-            val = np.abs(lam) - np.sqrt(np.sum(r.real ** 2 + r.imag ** 2, axis=1))
+            val = np.abs(lam) - np.sqrt(last_axis_sum(r.real ** 2 + r.imag ** 2))
             gain = val > best[act] * (1.0 + stall_rtol)
             better = val > best[act]
             k = act[better]

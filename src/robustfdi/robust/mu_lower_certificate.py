@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from robustfdi.robust.mu_lower import accurate_rayleigh, take_rows as _rows
+from robustfdi.robust.mu_structure import last_axis_sum
 
 __all__ = ["sigma_max", "structured_norm", "delta_defects", "certified_lower"]
 
@@ -43,7 +44,9 @@ def structured_norm(st, Delta: np.ndarray) -> np.ndarray:
     out = np.zeros(Delta.shape[0])
     for blk in st.blocks:
         sub = Delta[:, blk.cols, blk.rows]
-        if min(blk.n_out, blk.n_in) == 1:
+        if blk.n_out == blk.n_in == 1:          # |δ|, without a reduction's setup
+            norm = np.sqrt(sub.real ** 2 + sub.imag ** 2)[:, 0, 0]
+        elif min(blk.n_out, blk.n_in) == 1:
             norm = np.sqrt(np.sum(sub.real ** 2 + sub.imag ** 2, axis=(1, 2)))
         elif blk.n_out == blk.n_in == 2:
             norm = _sigma_max_2x2(sub)
@@ -74,7 +77,7 @@ def delta_defects(st, M, Delta, lower, vectors=None, delta_norm=None):
     else:
         x = _rows(vectors, pos)
         y = (M_pos @ (Delta_pos @ x[:, :, None]))[:, :, 0]
-        norm = lambda v: np.sqrt(np.sum(v.real ** 2 + v.imag ** 2, axis=1))  # noqa: E731
+        norm = lambda v: np.sqrt(last_axis_sum(v.real ** 2 + v.imag ** 2))  # noqa: E731
         out[1, pos] = norm(x - y) / np.maximum(norm(x), norm(y))
     norm = structured_norm(st, Delta_pos) if delta_norm is None else delta_norm[pos]
     out[2, pos] = np.abs(norm * lower[pos] - 1.0)

@@ -29,6 +29,7 @@ import numpy as np
 from robustfdi.robust.mu_bfgs import PARAMETER_LIMIT
 from robustfdi.robust.mu_lower import gram_eigh
 from robustfdi.robust.mu_scaling import DScaling, d_scaling
+from robustfdi.robust.mu_structure import last_axis_sum
 
 __all__ = ["newton_dscaled_norm", "batched_newton"]
 
@@ -84,7 +85,7 @@ class _ScaledGram:
         u[:, -1] = 1.0                    # also where A = 0 (λ_max = 0 < c)
         with np.errstate(divide="ignore", under="ignore"):
             power = np.exp(0.5 * t * np.log(np.maximum(u, 1e-300)))               # u^{t/2}
-        F = np.sum(power, axis=1)
+        F = last_axis_sum(power)
         f = np.log(F) / t + 0.5 * np.log(c)
         second = 0.5 * np.log(np.maximum(u[:, -2], 1e-300)) if u.shape[1] > 1 else np.full(x.shape[0], -np.inf)
 

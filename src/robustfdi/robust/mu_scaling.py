@@ -16,7 +16,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from robustfdi.robust.mu_structure import REAL_SCALAR, BlockStructure
+from robustfdi.robust.mu_structure import REAL_SCALAR, BlockStructure, last_axis_sum
 
 __all__ = ["DScaling", "d_scaling", "GScaling", "perron_start", "osborne_start", "diagonally_scaled"]
 
@@ -253,8 +253,8 @@ def osborne_start(structure: BlockStructure, M: np.ndarray, *, sweeps: int = 12)
     for _ in range(sweeps):
         previous = logd.copy()
         for i in range(b - 1):
-            rows = np.sum(into[i] / d2, axis=1)
-            cols = np.sum(out_of[i] * d2, axis=1)
+            rows = last_axis_sum(into[i] / d2)
+            cols = last_axis_sum(out_of[i] * d2)
             ok = (rows > tiny) & (cols > tiny)
             if ok.all():                      # every block coupled (the usual case)
                 logd[:, i] = 0.25 * (np.log(cols) - np.log(rows))

@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from robustfdi.robust.mu_bfgs import batched_bfgs
-from robustfdi.robust.mu_lower import (eigen_score, gram_eigh, leading_singular, staged_candidates, structured_unitary,
+from robustfdi.robust.mu_lower import (eigen_score, frobenius_norms, gram_eigh, leading_singular, staged_candidates, structured_unitary,
                                        take_rows)
 from robustfdi.robust.mu_newton import newton_dscaled_norm
 from robustfdi.robust.mu_scaling import DScaling, d_scaling
@@ -131,6 +131,7 @@ def subspace_candidate(structure: BlockStructure, M: np.ndarray, A: np.ndarray, 
     A's Gram eigendecomposition (:func:`robustfdi.robust.mu_lower.gram_eigh`) if computed."""
     s, U, V = leading_singular(A, eigen=eigen)
     nw = M.shape[0]
+    frobenius = frobenius_norms(M)
     kept = [np.full(nw, -1.0), np.zeros((nw, structure.n_out, structure.n_in), dtype=complex),
             np.zeros(nw, dtype=complex), np.zeros((nw, structure.n_in), dtype=complex),
             np.zeros((nw, structure.n_out), dtype=complex)]       # value, Q, λ, b, w of the best so far
@@ -139,7 +140,8 @@ def subspace_candidate(structure: BlockStructure, M: np.ndarray, A: np.ndarray, 
         Q = structured_unitary(structure, u, v)
         b = left_solve(take_rows(D_left, rows), u)
         b /= np.linalg.norm(b, axis=1)[:, None]
-        val, lam, b = eigen_score(take_rows(M, rows), Q, b, screen_rtol=screen_rtol, return_vectors=True)
+        val, lam, b = eigen_score(take_rows(M, rows), Q, b, screen_rtol=screen_rtol, return_vectors=True,
+                                  frobenius=take_rows(frobenius, rows))
         best = kept[0]
         better = val > best[rows]
         if better.all() and take_rows(best, rows) is best:
