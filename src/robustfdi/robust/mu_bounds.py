@@ -23,7 +23,7 @@ from robustfdi.robust.allocator import warm_allocator
 from robustfdi.robust.mu_lower import complex_power_iteration, leading_singular
 from robustfdi.robust.mu_lower_certificate import certified_lower
 from robustfdi.robust.mu_lower_mixed import mixed_lower_bound
-from robustfdi.robust.mu_structure import BlockStructure, block_structure
+from robustfdi.robust.mu_structure import BlockStructure, block_structure, real_scaled
 from robustfdi.robust.mu_scaling import DScaling, GScaling, d_scaling, diagonally_scaled, osborne_start, perron_start
 from robustfdi.robust.mu_upper import minimize_dscaled_norm, subspace_candidate
 from robustfdi.robust.mu_upper_mixed import dg_matrix, minimize_dg_bound, ynd_certificate
@@ -245,9 +245,9 @@ def mussv(M, blocks, *, upper_rtol: float = 1e-14, gap_rtol: float = 1e-11, lowe
                    lower_starts=lower_starts,
                    verify_rtol=verify_rtol, real_eigenvalue_rtol=real_eigenvalue_rtol, bound_rtol=bound_rtol,
                    certificate_rtol=certificate_rtol, warm_start=warm_start, rng=np.random.default_rng(seed))
-    upper, lower, Dl, Dr, D_blocks, G, Delta, fallback = _bounds(st, Mb / scale[:, None, None], **options)
+    upper, lower, Dl, Dr, D_blocks, G, Delta, fallback = _bounds(st, real_scaled(Mb, 1.0 / scale[:, None, None]), **options)
     # certified on M/σ̄(M); the unscaling below changes every checked ratio by rounding only
-    return _package(M, st, upper * scale, lower * scale, Dl, Dr, D_blocks, G, Delta / scale[:, None, None],
+    return _package(M, st, upper * scale, lower * scale, Dl, Dr, D_blocks, G, real_scaled(Delta, 1.0 / scale[:, None, None]),
                     fallback)
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robustfdi.robust.mu_structure import BlockStructure, last_axis_sum
+from robustfdi.robust.mu_structure import BlockStructure, last_axis_sum, real_scaled
 
 __all__ = ["structured_unitary", "complex_power_iteration", "spectral_lower_bound", "singular_subspace_candidates",
            "block_norms", "rayleigh_eigenpair", "frobenius_norms", "accurate_rayleigh", "eigen_score", "leading_singular", "gram_eigh",
@@ -67,7 +67,7 @@ def _repeated_phases(structure: BlockStructure, b: np.ndarray, w: np.ndarray) ->
 def _unit_blocks(v, nrm, starts, block_of, full):
     """v with every full block scaled to unit norm (a zero block becomes its first basis vector)."""
     zero = nrm <= _TINY
-    out = v / np.where(zero, 1.0, nrm)[:, block_of]
+    out = real_scaled(v, 1.0 / np.where(zero, 1.0, nrm)[:, block_of])
     if np.any(zero & full):
         out = np.where(zero[:, block_of], 0.0, out)
         out[:, starts] += np.where(zero & full, 1.0, 0.0)
@@ -80,7 +80,7 @@ def structured_unitary(structure: BlockStructure, b: np.ndarray, w: np.ndarray) 
     bh = _unit_blocks(b, block_norms(st, b, "in"), st.in_starts, st.in_block, st.full)
     wh = _unit_blocks(w, block_norms(st, w, "out"), st.out_starts, st.out_block, st.full)
     Q = wh[:, :, None] * np.conj(bh)[:, None, :]
-    np.multiply(Q, st.full_mask, out=Q)
+    np.copyto(Q, 0.0, where=st.off_full)
     if not np.all(st.full):
         Q += _repeated_phases(st, b, w)[:, st.out_block][:, :, None] * st.repeated_pairs
     return Q
@@ -299,7 +299,7 @@ def leading_singular(A: np.ndarray, count: int = 2, eigen=None):
     near = W[:, :, :count]
     top = sigma[:, :count]
     inv = np.divide(1.0, top, out=np.zeros_like(top), where=top > 1e-300)
-    far = (AH @ near if left else A @ near) * inv[:, None, :]
+    far = real_scaled(AH @ near if left else A @ near, inv[:, None, :])
     return (sigma, near, far) if left else (sigma, far, near)
 
 
@@ -349,14 +349,14 @@ def staged_candidates(structure: BlockStructure, U: np.ndarray, V: np.ndarray, s
 def take_rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """a[rows] for an index array ``rows``, without a gathered copy (a itself) where rows is
     0, 1, …, len(a) − 1 (every row in order, the usual case)."""
-    if rows.size == a.shape[0] and (rows.size < 2 or np.all(rows[1:] > rows[:-1])):
+    if rows.size == a.shape[0] and (rows.size < 2 or (rows[1:] > rows[:-1]).all()):
         return a
     return a[rows]
 
 
 def _normalized(v: np.ndarray) -> np.ndarray:
     """Rows of v scaled to unit norm (zero rows stay zero: only used inside iterations)."""
-    return v / np.maximum(np.sqrt(last_axis_sum(v.real ** 2 + v.imag ** 2)), _TINY)[:, None]
+    return real_scaled(v, 1.0 / np.maximum(np.sqrt(last_axis_sum(v.real ** 2 + v.imag ** 2)), _TINY)[:, None])
 
 
 def _aligned(structure: BlockStructure, b: np.ndarray, w: np.ndarray):
@@ -370,8 +370,8 @@ def _aligned(structure: BlockStructure, b: np.ndarray, w: np.ndarray):
     nw_ = block_norms(st, w, "out")
     ratio_a = np.divide(nb_, nw_, out=np.zeros_like(nb_), where=nw_ > _TINY)
     ratio_e = np.divide(nw_, nb_, out=np.zeros_like(nb_), where=nb_ > _TINY)
-    a = w * ratio_a[:, st.out_block]
-    eta = b * ratio_e[:, st.in_block]
+    a = real_scaled(w, ratio_a[:, st.out_block])
+    eta = real_scaled(b, ratio_e[:, st.in_block])
     if not np.all(st.full):
         q = _repeated_phases(st, b, w)
         a = np.where(st.full[st.out_block], a, b[:, st.out_to_in] * q[:, st.out_block])
@@ -447,7 +447,7 @@ def _rayleigh_step(MQ, x, lam):
     big = np.max(np.abs(y), axis=1)
     usable = np.isfinite(big) & (big > 0)          # scaled first: |y| reaches 1e300 near λ
     if usable.all():
-        return _normalized(y / big[:, None])
+        return _normalized(real_scaled(y, 1.0 / big[:, None]))
     y = np.where(usable[:, None], y, x) / np.where(usable, big, 1.0)[:, None]
     return np.where(usable[:, None], _normalized(y), x)
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from robustfdi.robust.mu_lower import accurate_rayleigh, take_rows as _rows
-from robustfdi.robust.mu_structure import last_axis_sum
+from robustfdi.robust.mu_structure import last_axis_sum, real_scaled
 
 __all__ = ["sigma_max", "structured_norm", "delta_defects", "certified_lower"]
 
@@ -29,7 +29,7 @@ def _sigma_max_2x2(A: np.ndarray) -> np.ndarray:
     (|a|²+|b|²−|c|²−|d|²)² + 4|a c̄ + b d̄|², a sum of squares, so it never cancels below 0)."""
     big = np.max(np.abs(A), axis=(1, 2))
     unit = np.where(big > 0, big, 1.0)
-    A = A / unit[:, None, None]               # squares of entries near 1e200 would overflow
+    A = real_scaled(A, 1.0 / unit[:, None, None])     # squares of entries near 1e200 would overflow
     a, b, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
     sq = lambda z: z.real ** 2 + z.imag ** 2  # noqa: E731
     frob = sq(a) + sq(b) + sq(c) + sq(d)
@@ -93,7 +93,7 @@ def _eigenpair(st, M, D0, vectors, real_rtol):
     lam, x = np.zeros(nw, dtype=complex), np.zeros((nw, M.shape[1]), dtype=complex)
     dense = np.ones(nw, dtype=bool)
     if vectors is not None:
-        v = vectors / np.maximum(np.linalg.norm(vectors, axis=1), 1e-300)[:, None]
+        v = real_scaled(vectors, 1.0 / np.maximum(np.linalg.norm(vectors, axis=1), 1e-300)[:, None])
         lam_r, good = accurate_rayleigh(M, D0, v)
         mag = np.abs(lam_r)
         if st.has_real:
@@ -131,7 +131,7 @@ def _certify(st, M, candidate, vectors=None, *, verify_rtol, real_rtol):
     norm = structured_norm(st, candidate)
     rows = np.flatnonzero((norm > 0) & np.isfinite(norm))
     if rows.size:
-        D0 = _rows(candidate, rows) / _rows(norm, rows)[:, None, None]
+        D0 = real_scaled(_rows(candidate, rows), 1.0 / _rows(norm, rows)[:, None, None])
         lam, xr = _eigenpair(st, _rows(M, rows), D0, None if vectors is None else _rows(vectors, rows), real_rtol)
         found = lam != 0
         if not np.all(found):

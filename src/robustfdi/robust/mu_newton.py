@@ -68,6 +68,7 @@ class _ScaledGram:
         self.S = np.swapaxes(free, 1, 2) if self.transpose else free
         p = self.S.shape[0]
         self.pairs = [(i, j) for i in range(p) for j in range(i, p)]
+        self.pair_masks = [self.S[i] * self.S[j] for i, j in self.pairs]      # ∂²A/∂x_i∂x_j = S_i S_j ∘ A
 
     def values(self, M, x, t, eigen=None):
         """(f_t, log σ̄, log(σ₂/σ̄), derivatives) at each row of x (nw, b), where
@@ -104,9 +105,10 @@ class _ScaledGram:
         VH = np.conj(np.swapaxes(V, 1, 2))
         Y = VH @ A
         Yi = [VH @ (Si * A) for Si in self.S]
+        YH, Y_conj, Yi_conj = np.conj(np.swapaxes(Y, 1, 2)), np.conj(Y), [np.conj(Yk) for Yk in Yi]
         Gi = []
         for Yk in Yi:
-            P = Yk @ np.conj(np.swapaxes(Y, 1, 2))
+            P = Yk @ YH
             Gi.append(P + np.conj(np.swapaxes(P, 1, 2)))
         D1 = np.stack(Gi, axis=1)                                             # (nw, p, n, n)
         grad_F = np.einsum("kiaa,ka->ki", D1.real, psi)
@@ -114,9 +116,9 @@ class _ScaledGram:
         flat = D1.reshape(D1.shape[0], D1.shape[1], -1)
         weighted = flat * psi1.reshape(psi1.shape[0], 1, -1)
         hess_F = np.real(weighted @ np.conj(np.swapaxes(flat, 1, 2)))
-        for i, j in self.pairs:
-            Yij = VH @ ((self.S[i] * self.S[j]) * A)
-            diag = 2.0 * np.real(np.sum(Yij * np.conj(Y) + Yi[i] * np.conj(Yi[j]), axis=2))
+        for (i, j), Sij in zip(self.pairs, self.pair_masks):
+            Yij = VH @ (Sij * A)
+            diag = 2.0 * np.real(np.sum(Yij * Y_conj + Yi[i] * Yi_conj[j], axis=2))
             second = np.einsum("ka,ka->k", diag, psi)
             hess_F[:, i, j] += second
             if i != j:

@@ -16,7 +16,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from robustfdi.robust.mu_structure import REAL_SCALAR, BlockStructure, last_axis_sum
+from robustfdi.robust.mu_structure import REAL_SCALAR, BlockStructure, last_axis_sum, real_scaled
 
 __all__ = ["DScaling", "d_scaling", "GScaling", "perron_start", "osborne_start", "diagonally_scaled"]
 
@@ -136,8 +136,12 @@ def d_scaling(structure: BlockStructure) -> DScaling:
 
 
 def diagonally_scaled(M: np.ndarray, d_left: np.ndarray, d_right: np.ndarray) -> np.ndarray:
-    """diag(d_left) M diag(d_right)⁻¹ per row, elementwise (d_left (nw, ΣC), d_right (nw, ΣR))."""
-    return d_left[:, :, None] * M / d_right[:, None, :]
+    """diag(d_left) M diag(d_right)⁻¹ per row, elementwise (d_left (nw, ΣC), d_right (nw, ΣR)):
+    numpy's ``d_left[:, :, None] * M / d_right[:, None, :]`` to the bit, on M's real view
+    (:func:`robustfdi.robust.mu_structure.real_scaled`)."""
+    scaled = real_scaled(M, d_left[:, :, None])
+    scaled.view(float)[...] *= np.repeat(1.0 / d_right, 2, axis=1)[:, None, :]
+    return scaled
 
 
 def perron_start(structure: BlockStructure, M: np.ndarray, *, regularization: float = 1e-6) -> np.ndarray:

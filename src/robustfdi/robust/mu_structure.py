@@ -26,7 +26,7 @@ import numpy as np
 
 from robustfdi.errors import InputError
 
-__all__ = ["BlockStructure", "block_structure", "last_axis_sum", "FULL", "COMPLEX_SCALAR", "REAL_SCALAR"]
+__all__ = ["BlockStructure", "block_structure", "last_axis_sum", "real_scaled", "FULL", "COMPLEX_SCALAR", "REAL_SCALAR"]
 
 FULL = "full"
 COMPLEX_SCALAR = "complex scalar"
@@ -92,7 +92,7 @@ class BlockStructure:
         ``out_starts``: where each block begins (for ``np.add.reduceat``); ``full``: per block,
         whether it is a full block; ``out_to_in`` / ``in_to_out``: on a repeated block the
         k-th column of M pairs with its k-th row (elsewhere 0, masked out by ``full``);
-        ``full_mask`` (ΣR×ΣC): the entries of Δ inside full blocks; ``repeated_pairs``
+        ``off_full`` (ΣR×ΣC): the entries of Δ outside the full blocks; ``repeated_pairs``
         (ΣR×ΣC): the identity on the repeated blocks; ``in_members`` (ΣC×b) / ``out_members``
         (ΣR×b): 1 where a row / column belongs to a block (:meth:`block_sums`).
         """
@@ -107,7 +107,7 @@ class BlockStructure:
         self.real = np.array([b.kind == REAL_SCALAR for b in blocks])
         self.out_to_in = np.zeros(self.n_out, dtype=int)
         self.in_to_out = np.zeros(self.n_in, dtype=int)
-        self.full_mask = np.zeros((self.n_out, self.n_in), dtype=bool)
+        inside_full = np.zeros((self.n_out, self.n_in), dtype=bool)
         self.repeated_pairs = np.zeros((self.n_out, self.n_in))
         for b in blocks:
             if b.repeated:
@@ -115,7 +115,8 @@ class BlockStructure:
                 self.in_to_out[b.rows] = np.arange(b.cols.start, b.cols.stop)
                 self.repeated_pairs[b.cols, b.rows] = np.eye(b.n_in)
             else:
-                self.full_mask[b.cols, b.rows] = True
+                inside_full[b.cols, b.rows] = True
+        self.off_full = ~inside_full
 
     def __len__(self) -> int:
         return len(self.blocks)
@@ -134,7 +135,8 @@ class BlockStructure:
         return all(b.kind == REAL_SCALAR for b in self.blocks)
 
     def check_matrix(self, M: np.ndarray) -> np.ndarray:
-        """Return ``M`` as a complex (nw, ΣC, ΣR) array, or raise InputError on shape/NaN."""
+        """Return ``M`` as a complex (nw, ΣC, ΣR) array (``M`` itself where it is one: not to be
+        written to), or raise InputError on shape/NaN."""
         M = np.asarray(M)
         if M.ndim not in (2, 3):
             raise InputError(f"M must have shape (n, m) or (nw, n, m), got shape {M.shape}")
@@ -146,8 +148,8 @@ class BlockStructure:
             )
         if batch.shape[0] == 0:
             raise InputError("M batch is empty (zero frequencies)")
-        batch = batch.astype(complex)
-        if not np.all(np.isfinite(batch)):
+        batch = batch.astype(complex, copy=False)
+        if not np.isfinite(batch).all():
             bad = int(np.flatnonzero(~np.all(np.isfinite(batch), axis=(1, 2)))[0])
             raise InputError(f"M has non-finite entries (first at batch index {bad})")
         return batch
@@ -172,6 +174,10 @@ class BlockStructure:
         nw = np.shape(parts[0])[0]
         size = self.n_in if side == "left" else self.n_out
         out = np.zeros((nw, size, size), dtype=complex)
+        if all(np.ndim(p) == 1 for p in parts):          # diagonal: one assignment for all blocks
+            diagonal = np.arange(size)
+            out[:, diagonal, diagonal] = np.stack(parts, axis=1)[:, self.in_block if side == "left" else self.out_block]
+            return out
         for blk, p in zip(self.blocks, parts):
             idx = blk.rows if side == "left" else blk.cols
             p = np.asarray(p)
@@ -245,3 +251,15 @@ def last_axis_sum(v: np.ndarray) -> np.ndarray:
     for i in range(2, n):
         out += v[..., i]
     return out
+
+
+def real_scaled(z: np.ndarray, factor) -> np.ndarray:
+    """``z * factor`` for complex ``z`` and a real ``factor`` broadcastable to it, computed on
+    z's real view: the same bits as numpy's mixed product, which casts the factor to (f, 0)
+    and forms x·f − y·0, x·0 + y·f (exact up to the sign of a zero), but in a third to a half
+    of the time.  ``z / f`` is ``real_scaled(z, 1.0 / f)``: numpy divides by (f, 0) as the
+    product with 1/f (Smith's algorithm with ratio 0)."""
+    f = np.asarray(factor, dtype=float)
+    if f.ndim and f.shape[-1] != 1:
+        f = np.repeat(f, 2, axis=-1)          # (re, im) of one entry share its factor
+    return (np.ascontiguousarray(z, dtype=complex).view(float) * f).view(complex)

@@ -36,7 +36,7 @@ from robustfdi.robust.mu_lower import (eigen_score, frobenius_norms, gram_eigh, 
                                        take_rows)
 from robustfdi.robust.mu_newton import newton_dscaled_norm
 from robustfdi.robust.mu_scaling import DScaling, d_scaling
-from robustfdi.robust.mu_structure import BlockStructure
+from robustfdi.robust.mu_structure import BlockStructure, real_scaled
 
 __all__ = ["minimize_dscaled_norm", "subspace_candidate", "left_solve", "SHARPNESS",
            "NEWTON_SHARPNESS"]
@@ -109,7 +109,7 @@ def left_solve(D_left: np.ndarray, u: np.ndarray) -> np.ndarray:
     """D_L⁻¹u per row: an elementwise division where every D_L is diagonal (``D_left`` given
     as the diagonals (nw, ΣC), or as matrices (nw, ΣC, ΣC) that all are)."""
     if D_left.ndim == 2:
-        return u / D_left
+        return real_scaled(u, 1.0 / D_left)
     diagonal = np.diagonal(D_left, axis1=1, axis2=2)
     if np.array_equal(D_left, diagonal[:, :, None] * np.eye(D_left.shape[1])):
         return u / diagonal
@@ -139,19 +139,19 @@ def subspace_candidate(structure: BlockStructure, M: np.ndarray, A: np.ndarray, 
     def score(rows, u, v):
         Q = structured_unitary(structure, u, v)
         b = left_solve(take_rows(D_left, rows), u)
-        b /= np.linalg.norm(b, axis=1)[:, None]
+        b = real_scaled(b, 1.0 / np.linalg.norm(b, axis=1)[:, None])
         val, lam, b = eigen_score(take_rows(M, rows), Q, b, screen_rtol=screen_rtol, return_vectors=True,
                                   frobenius=take_rows(frobenius, rows))
         best = kept[0]
         better = val > best[rows]
         if better.all() and take_rows(best, rows) is best:
             # every row, all better (the first candidate): the new arrays are the best ones
-            w = D_right * v if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right, v)
+            w = real_scaled(v, D_right) if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right, v)
             kept[:] = [val.copy(), Q, lam, b, w]
             return val
         k = rows[better]
         best[k], kept[1][k], kept[2][k], kept[3][k] = val[better], Q[better], lam[better], b[better]
-        kept[4][k] = D_right[k] * v[better] if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right[k], v[better])
+        kept[4][k] = real_scaled(v[better], D_right[k]) if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right[k], v[better])
         return np.maximum(val, best[rows])
 
     staged_candidates(structure, U, V, s, score, double_rtol=double_rtol)
