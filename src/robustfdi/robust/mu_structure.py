@@ -103,6 +103,8 @@ class BlockStructure:
         self.out_starts = np.array([b.cols.start for b in blocks])
         self.in_members = (self.in_block[:, None] == np.arange(len(blocks))).astype(float)
         self.out_members = (self.out_block[:, None] == np.arange(len(blocks))).astype(float)
+        self._sums_by_product = {side: bool(m.sum(axis=0).max() <= 2)
+                                 for side, m in (("in", self.in_members), ("out", self.out_members))}
         self.full = np.array([b.kind == FULL for b in blocks])
         self.real = np.array([b.kind == REAL_SCALAR for b in blocks])
         self.out_to_in = np.zeros(self.n_out, dtype=int)
@@ -155,14 +157,15 @@ class BlockStructure:
         return batch
 
     def block_sums(self, values: np.ndarray, side: str) -> np.ndarray:
-        """Per-block sums along the last axis of real ``values`` (…, ΣC) (``side="in"``) or
-        (…, ΣR) (``"out"``): ``np.add.reduceat`` at the block starts, computed as one product
-        with the 0/1 membership matrix (a BLAS call, several times faster than ``reduceat``
-        on the batch's short rows).  Equal to the sequential sum to the bit for blocks of
-        one or two entries (x·1 and x·0 are exact, and so is one addition); for longer
-        blocks the order of the additions may differ (rounding).  ``values`` must be finite
-        (0·inf would spread to the other blocks)."""
-        members = self.in_members if side == "in" else self.out_members
+        """Per-block sums along the last axis of real, finite ``values`` (…, ΣC) (``side="in"``)
+        or (…, ΣR) (``"out"``): ``np.add.reduceat`` at the block starts, to the bit.  Where
+        every block of that side has one or two entries, as one product with the 0/1
+        membership matrix (a BLAS call, 2-4x faster than ``reduceat`` on the batch's short
+        rows, and exact: x·1 and x·0 are, and so is one addition); with longer blocks
+        ``reduceat`` itself (the product would add in another order)."""
+        members, starts = (self.in_members, self.in_starts) if side == "in" else (self.out_members, self.out_starts)
+        if not self._sums_by_product[side]:
+            return np.add.reduceat(values, starts, axis=-1)
         flat = values.reshape(-1, values.shape[-1])
         return (flat @ members).reshape(values.shape[:-1] + (members.shape[1],))
 
