@@ -110,9 +110,10 @@ def _block_grams(structure: BlockStructure, X: np.ndarray, side: str) -> np.ndar
     """Per block, the Gram matrix of the two columns of X (nw, n, 2) restricted to the
     block's rows (the structure's ``side``), as (nw, 4, b) real parts
     ``[|x₀|², |x₁|², Re x₀ᴴx₁, Im x₀ᴴx₁]``: all blocks in one reduction."""
-    x0, x1 = X[:, :, 0], X[:, :, 1]
-    cross = np.conj(x0) * x1
-    parts = np.stack([x0.real ** 2 + x0.imag ** 2, x1.real ** 2 + x1.imag ** 2, cross.real, cross.imag], axis=1)
+    parts = np.empty((X.shape[0], 4, X.shape[1]))
+    np.swapaxes(parts[:, :2], 1, 2)[...] = X.real ** 2 + X.imag ** 2
+    cross = np.conj(X[:, :, 0]) * X[:, :, 1]
+    parts[:, 2], parts[:, 3] = cross.real, cross.imag
     return structure.block_sums(parts, side)
 
 
@@ -121,7 +122,8 @@ def _pauli_coefficients(structure: BlockStructure, U2: np.ndarray, V2: np.ndarra
     ``H_i = U₂,iᴴU₂,i − V₂,iᴴV₂,i`` of every block i (batched)."""
     H = _block_grams(structure, U2, "in") - _block_grams(structure, V2, "out")
     h0 = 0.5 * (H[:, 0] + H[:, 1])
-    h = np.stack([H[:, 2], -H[:, 3], 0.5 * (H[:, 0] - H[:, 1])], axis=2)
+    h = np.empty(H.shape[:1] + H.shape[2:] + (3,))
+    h[:, :, 0], h[:, :, 1], h[:, :, 2] = H[:, 2], -H[:, 3], 0.5 * (H[:, 0] - H[:, 1])
     return h0, h
 
 
@@ -233,7 +235,7 @@ def double_sigma_candidate(structure: BlockStructure, U: np.ndarray, V: np.ndarr
     n = np.empty((h0.shape[0], 3))
     if len(structure) <= 3:
         scale = np.maximum(np.max(np.abs(h), axis=(1, 2)), np.max(np.abs(h0), axis=1))
-        residual = np.maximum(np.abs(last_axis_sum(h0)), np.max(np.abs(np.sum(h, axis=1)), axis=1))
+        residual = np.maximum(np.abs(last_axis_sum(h0)), np.max(np.abs(last_axis_sum(np.moveaxis(h, 1, -1))), axis=1))
         summed = residual <= _PLANE_SUM_RTOL * np.maximum(scale, _TINY)
     else:
         summed = np.zeros(h0.shape[0], dtype=bool)

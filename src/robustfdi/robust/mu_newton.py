@@ -27,7 +27,7 @@ from functools import lru_cache
 import numpy as np
 
 from robustfdi.robust.mu_bfgs import PARAMETER_LIMIT
-from robustfdi.robust.mu_lower import gram_eigh
+from robustfdi.robust.mu_lower import gram_eigh, take_rows
 from robustfdi.robust.mu_scaling import DScaling, d_scaling
 from robustfdi.robust.mu_structure import last_axis_sum
 
@@ -70,14 +70,14 @@ class _ScaledGram:
         self.pairs = [(i, j) for i in range(p) for j in range(i, p)]
         self.pair_masks = [self.S[i] * self.S[j] for i, j in self.pairs]      # ∂²A/∂x_i∂x_j = S_i S_j ∘ A
 
-    def values(self, M, x, t, eigen=None):
+    def values(self, M, x, t, eigen=None, scaled=None):
         """(f_t, log σ̄, log(σ₂/σ̄), derivatives) at each row of x (nw, b), where
         ``derivatives(sel=None)`` returns (∇f_t, ∇²f_t) with respect to x[:, :-1] of the rows
         ``sel`` (all rows if None) from this evaluation's eigendecomposition: a line search
         needs them only at the points it accepts.  ``eigen``: the Gram eigendecomposition of
-        the scaled matrix at x (:func:`robustfdi.robust.mu_lower.gram_eigh`) where the caller
-        has it already."""
-        A = self.scaling.scaled(M, x)
+        the scaled matrix at x (:func:`robustfdi.robust.mu_lower.gram_eigh`), and ``scaled`` that
+        matrix (:meth:`DScaling.scaled`), where the caller has them already."""
+        A = self.scaling.scaled(M, x) if scaled is None else scaled
         if self.transpose:
             A = np.conj(np.swapaxes(A, 1, 2))
         lam, V = gram_eigh(A) if eigen is None else eigen
@@ -191,8 +191,11 @@ def _symmetric_eigh(H):
     theta = 0.5 * np.arctan2(2.0 * b, a - d)
     c, s = np.cos(theta), np.sin(theta)
     # (c, s) belongs to m + r, (−s, c) to m − r
-    Q = np.stack([np.stack([-s, c], axis=1), np.stack([c, s], axis=1)], axis=2)
-    return np.stack([m - r, m + r], axis=1), Q
+    Q = np.empty_like(H)
+    Q[:, 0, 0], Q[:, 1, 0], Q[:, 0, 1], Q[:, 1, 1] = -s, c, c, s
+    w = np.empty((H.shape[0], 2))
+    w[:, 0], w[:, 1] = m - r, m + r
+    return w, Q
 
 
 def batched_newton(evaluate, z0, *, sharpness, max_newton: int = 8, rtol: float = 1e-12, stop_below=None,
@@ -300,13 +303,14 @@ def _stationary_at(evaluate, rows, z, t, rtol, track):
 
 
 def newton_dscaled_norm(scaling: DScaling, M, x0, *, sharpness, max_newton: int = 8, rtol: float = 1e-12,
-                        check_first=None, start_eigen=None):
+                        check_first=None, start_eigen=None, start_scaled=None):
     """Minimize σ̄(D_L M D_R⁻¹) over scalar scalings by :func:`batched_newton` on the smoothed
     objective (the last block's scaling fixed at 1); return (best log σ̄, its x, finished).
     The reported value is the smallest true log σ̄ evaluated: a valid bound whatever the
     iteration does.  ``check_first``: see :func:`batched_newton`.  ``start_eigen``: the Gram
     eigendecomposition (:func:`robustfdi.robust.mu_lower.gram_eigh`) of the scaled matrix at
-    x0, reused by the ``check_first`` evaluation where x0's last scaling is already 1."""
+    x0, and ``start_scaled`` that matrix (:meth:`DScaling.scaled` of M at x0), reused by the
+    ``check_first`` evaluation where x0's last scaling is already 1."""
     gram = _scaled_gram(scaling.structure)
     x = x0 - x0[:, -1:]
     if gram.S.shape[0] == 0:          # one block: nothing to scale
@@ -315,15 +319,16 @@ def newton_dscaled_norm(scaling: DScaling, M, x0, *, sharpness, max_newton: int 
         return 0.5 * np.log(np.maximum(top, 1e-300)), x, np.ones(x.shape[0], dtype=bool)
     pad = np.zeros((1, 1))
 
-    def evaluate(rows, z, t, eigen=None):
-        return gram.values(M[rows], np.concatenate([z, np.broadcast_to(pad, (z.shape[0], 1))], axis=1), t,
-                           eigen=eigen)
+    def evaluate(rows, z, t, eigen=None, scaled=None):
+        return gram.values(M[rows] if scaled is None else None, np.concatenate([z, np.broadcast_to(pad, (z.shape[0], 1))], axis=1), t,
+                           eigen=eigen, scaled=scaled)
 
     first = None
     if start_eigen is not None and np.all(x0[:, -1] == 0):
         # x = x0 here: the scaled matrix at z0 is the one start_eigen decomposes
         def first(rows, z, t):
-            return evaluate(rows, z, t, tuple(e[rows] for e in start_eigen))
+            return evaluate(rows, z, t, tuple(take_rows(e, rows) for e in start_eigen),
+                            None if start_scaled is None else take_rows(start_scaled, rows))
 
     best, z, done = batched_newton(evaluate, x[:, :-1], sharpness=sharpness, max_newton=max_newton, rtol=rtol,
                                    check_first=check_first, evaluate_first=first)

@@ -246,7 +246,8 @@ def block_structure(blocks) -> BlockStructure:
 def last_axis_sum(v: np.ndarray) -> np.ndarray:
     """``np.sum(v, axis=-1)`` of a real array, as elementwise additions where the last axis is
     short (< 8): numpy adds fewer than 8 terms in sequence, so the result is the same to the
-    bit, in a fifth of the time on the batch's (1000, 3) rows (a reduction's setup dominates)."""
+    bit, in a fifth of the time on the batch's (1000, 3) rows (a reduction's setup dominates).
+    (Also for another axis moved last: numpy sums a short middle axis in sequence too.)"""
     n = v.shape[-1]
     if n >= 8 or n < 2:
         return np.sum(v, axis=-1)

@@ -189,11 +189,11 @@ def minimize_dscaled_norm(structure: BlockStructure, M: np.ndarray, x0: np.ndarr
             D_left, D_right = structure.assemble(parts, "left"), structure.assemble(parts, "right")
             A = D_left @ Mi @ structure.assemble(scaling.inverse_blocks(parts), "right")
         if gap_rtol is None:
-            return np.zeros(idx.size, dtype=bool), np.linalg.svd(A, compute_uv=False)[:, 0], None, None
+            return np.zeros(idx.size, dtype=bool), np.linalg.svd(A, compute_uv=False)[:, 0], None, None, A
         eigen = gram_eigh(A)
         s, candidate = subspace_candidate(structure, Mi, A, D_left, D_right, screen_rtol=_GAP_SCREEN_RTOL,
                                           double_rtol=_GAP_DOUBLE_RTOL, eigen=eigen)
-        return candidate[0] >= s[:, 0] * (1.0 - gap_rtol), s[:, 0], candidate, eigen
+        return candidate[0] >= s[:, 0] * (1.0 - gap_rtol), s[:, 0], candidate, eigen, A
 
     def separated(idx, xs, t_next):
         # done when σ̄ is simple with (σ₂/σ̄)^t < 1e-16 (sharper surrogates equal log σ̄ near
@@ -210,17 +210,19 @@ def minimize_dscaled_norm(structure: BlockStructure, M: np.ndarray, x0: np.ndarr
         return done
 
     upper, x = np.empty(M.shape[0]), x0.copy()
-    done, s0, candidate, eigen = certified(np.arange(M.shape[0]), x0)
+    done, s0, candidate, eigen, A0 = certified(np.arange(M.shape[0]), x0)
     start = None if candidate is None else (s0, candidate)
     upper[done] = s0[done]
     rest = np.flatnonzero(~done)
     if rest.size and scaling.scalar:
         # nearly certified: most likely at the optimum already, tested there first
         near = start[1][0][rest] >= s0[rest] * (1.0 - _NEARLY_CERTIFIED) if start is not None else None
-        # the start's Gram eigendecomposition serves the first (stationarity) evaluation at x0
+        # the start's scaled matrix and its Gram eigendecomposition serve the first
+        # (stationarity) evaluation at x0
         best, x[rest], _ = newton_dscaled_norm(scaling, M[rest], x0[rest], sharpness=newton_sharpness,
                                                check_first=near,
-                                               start_eigen=None if eigen is None else tuple(e[rest] for e in eigen))
+                                               start_eigen=None if eigen is None else tuple(e[rest] for e in eigen),
+                                               start_scaled=A0[rest])
         upper[rest] = np.exp(best)
     elif rest.size:
         best, x[rest] = batched_bfgs(lambda idx, xs, t: _evaluate_complex(scaling, M[rest[idx]], xs, t), x0[rest],
