@@ -27,7 +27,8 @@ def _sigma_max_2x2(A: np.ndarray) -> np.ndarray:
     """σ̄ of 2×2 matrices in closed form: σ̄² = (‖A‖_F² + sqrt(‖A‖_F⁴ − 4|det A|²))/2, the
     larger root of σ⁴ − ‖A‖_F² σ² + |det A|² = 0 (the discriminant written as
     (|a|²+|b|²−|c|²−|d|²)² + 4|a c̄ + b d̄|², a sum of squares, so it never cancels below 0)."""
-    big = np.max(np.abs(A), axis=(1, 2))
+    big = np.maximum(np.maximum(np.abs(A[:, 0, 0]), np.abs(A[:, 0, 1])),
+                     np.maximum(np.abs(A[:, 1, 0]), np.abs(A[:, 1, 1])))       # max|A_ij| without a reduction
     unit = np.where(big > 0, big, 1.0)
     A = real_scaled(A, 1.0 / unit[:, None, None])     # squares of entries near 1e200 would overflow
     a, b, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
@@ -166,7 +167,8 @@ def certified_lower(st, M, candidate, vectors=None, *, verify_rtol, real_rtol):
     its check the structured identity rotation is certified instead, else lower = 0.
     ``fallback`` marks those rows (a failed candidate is never reported)."""
     lower, Delta, ok = _certify(st, M, candidate, vectors, verify_rtol=verify_rtol, real_rtol=real_rtol)
-    failed = np.flatnonzero(~ok & np.any(candidate != 0, axis=(1, 2)))
+    failed = np.flatnonzero(~ok)
+    failed = failed[np.any(candidate[failed] != 0, axis=(1, 2))]
     if failed.size:
         rotation = np.broadcast_to(_structured_rotation(st), (failed.size, st.n_out, st.n_in)).copy()
         lower[failed], Delta[failed], _ = _certify(st, M[failed], rotation, verify_rtol=verify_rtol,

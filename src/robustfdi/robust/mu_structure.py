@@ -209,8 +209,10 @@ class BlockStructure:
                     scalar = scalar.real
                 rest = sub - scalar[:, None, None] * np.eye(blk.n_in)
                 defect = np.maximum(defect, np.max(np.abs(rest), axis=(1, 2)))
-        outside = np.where(mask, 0.0, np.abs(Delta))
-        return np.maximum(defect, np.max(outside, axis=(1, 2)))
+        if mask.all():
+            return defect
+        # the largest |Δ_rc| off the blocks: gathered first (a short contiguous row per frequency)
+        return np.maximum(defect, np.abs(Delta[:, ~mask]).max(axis=1))
 
     def block_norm_matrix(self, M: np.ndarray) -> np.ndarray:
         """(nw, b, b) matrix of spectral norms of the blocks M[rows(i), cols(j)] (Perron start)."""
