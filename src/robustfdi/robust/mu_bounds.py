@@ -23,7 +23,7 @@ from robustfdi.robust.allocator import warm_allocator
 from robustfdi.robust.mu_lower import complex_power_iteration, leading_singular
 from robustfdi.robust.mu_lower_certificate import certified_lower
 from robustfdi.robust.mu_lower_mixed import mixed_lower_bound
-from robustfdi.robust.mu_structure import BlockStructure, block_structure, real_scaled
+from robustfdi.robust.mu_structure import BlockStructure, block_structure, last_axis_max, real_scaled
 from robustfdi.robust.mu_scaling import DScaling, GScaling, d_scaling, diagonally_scaled, osborne_start, perron_start
 from robustfdi.robust.mu_upper import minimize_dscaled_norm, subspace_candidate
 from robustfdi.robust.mu_upper_mixed import dg_matrix, minimize_dg_bound, ynd_certificate
@@ -239,7 +239,7 @@ def mussv(M, blocks, *, upper_rtol: float = 1e-14, gap_rtol: float = 1e-11, lowe
     Mb = st.check_matrix(M)
     warm_allocator()                 # the batch's temporaries are not page-faulted in anew per call
     # μ(sM) = s μ(M) for s > 0: work on max|M_ij| = 1 so that nothing under- or overflows
-    scale = np.max(np.abs(Mb), axis=(1, 2))
+    scale = last_axis_max(np.abs(Mb).reshape(Mb.shape[0], -1))
     scale = np.where(scale > 0, scale, 1.0)
     options = dict(upper_rtol=upper_rtol, gap_rtol=gap_rtol, lower_iterations=lower_iterations,
                    lower_starts=lower_starts,

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robustfdi.robust.mu_structure import BlockStructure, last_axis_sum, real_scaled
+from robustfdi.robust.mu_structure import BlockStructure, last_axis_max, last_axis_sum, real_scaled
 
 __all__ = ["structured_unitary", "complex_power_iteration", "spectral_lower_bound", "singular_subspace_candidates",
            "block_norms", "rayleigh_eigenpair", "frobenius_norms", "accurate_rayleigh", "eigen_score", "leading_singular", "gram_eigh",
@@ -186,7 +186,7 @@ def _bloch_vector_reduced(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float = 1
         cross, gram, two = np.zeros((nw, 3)), np.zeros(nw), np.zeros(nw, dtype=bool)
     n = np.empty((nw, 3))
     norms = sq(h)                                            # (nw, b)
-    largest = np.max(norms, axis=1)
+    largest = last_axis_max(norms)
     one = ~two & (largest > _TINY)
     if np.any(two):
         k = np.flatnonzero(two)
@@ -234,8 +234,8 @@ def double_sigma_candidate(structure: BlockStructure, U: np.ndarray, V: np.ndarr
     h0, h = _pauli_coefficients(structure, U2, V2)
     n = np.empty((h0.shape[0], 3))
     if len(structure) <= 3:
-        scale = np.maximum(np.max(np.abs(h), axis=(1, 2)), np.max(np.abs(h0), axis=1))
-        residual = np.maximum(np.abs(last_axis_sum(h0)), np.max(np.abs(last_axis_sum(np.moveaxis(h, 1, -1))), axis=1))
+        scale = np.maximum(last_axis_max(np.abs(h).reshape(h.shape[0], -1)), last_axis_max(np.abs(h0)))
+        residual = np.maximum(np.abs(last_axis_sum(h0)), last_axis_max(np.abs(last_axis_sum(np.moveaxis(h, 1, -1)))))
         summed = residual <= _PLANE_SUM_RTOL * np.maximum(scale, _TINY)
     else:
         summed = np.zeros(h0.shape[0], dtype=bool)
@@ -446,7 +446,7 @@ def _rayleigh_step(MQ, x, lam):
             y = np.linalg.solve(shifted, x[:, :, None])[:, :, 0]
     except np.linalg.LinAlgError:
         return None
-    big = np.max(np.abs(y), axis=1)
+    big = last_axis_max(np.abs(y))
     usable = np.isfinite(big) & (big > 0)          # scaled first: |y| reaches 1e300 near λ
     if usable.all():
         return _normalized(real_scaled(y, 1.0 / big[:, None]))

@@ -26,7 +26,7 @@ import numpy as np
 
 from robustfdi.errors import InputError
 
-__all__ = ["BlockStructure", "block_structure", "last_axis_sum", "real_scaled", "FULL", "COMPLEX_SCALAR", "REAL_SCALAR"]
+__all__ = ["BlockStructure", "block_structure", "last_axis_sum", "last_axis_max", "real_scaled", "FULL", "COMPLEX_SCALAR", "REAL_SCALAR"]
 
 FULL = "full"
 COMPLEX_SCALAR = "complex scalar"
@@ -256,6 +256,19 @@ def last_axis_sum(v: np.ndarray) -> np.ndarray:
     out = v[..., 0] + v[..., 1]
     for i in range(2, n):
         out += v[..., i]
+    return out
+
+
+def last_axis_max(v: np.ndarray) -> np.ndarray:
+    """``np.max(v, axis=-1)`` as elementwise maxima where the last axis is short (≤ 16): the same
+    values (a maximum is exact, and both propagate NaN) without a buffered reduction's setup,
+    which dominates on the batch's (1000, 3)-(1000, 16) rows."""
+    n = v.shape[-1]
+    if n > 16 or n < 2:
+        return np.max(v, axis=-1)
+    out = np.maximum(v[..., 0], v[..., 1])
+    for i in range(2, n):
+        np.maximum(out, v[..., i], out=out)
     return out
 
 
