@@ -245,9 +245,10 @@ def mussv(M, blocks, *, upper_rtol: float = 1e-14, gap_rtol: float = 1e-11, lowe
                    lower_starts=lower_starts,
                    verify_rtol=verify_rtol, real_eigenvalue_rtol=real_eigenvalue_rtol, bound_rtol=bound_rtol,
                    certificate_rtol=certificate_rtol, warm_start=warm_start, rng=np.random.default_rng(seed))
-    upper, lower, Dl, Dr, D_blocks, G, Delta, fallback = _bounds(st, real_scaled(Mb, 1.0 / scale[:, None, None]), **options)
+    unit = 1.0 / scale[:, None, None]
+    upper, lower, Dl, Dr, D_blocks, G, Delta, fallback = _bounds(st, real_scaled(Mb, unit), **options)
     # certified on M/σ̄(M); the unscaling below changes every checked ratio by rounding only
-    return _package(M, st, upper * scale, lower * scale, Dl, Dr, D_blocks, G, real_scaled(Delta, 1.0 / scale[:, None, None]),
+    return _package(M, st, upper * scale, lower * scale, Dl, Dr, D_blocks, G, real_scaled(Delta, unit),
                     fallback)
 
 

@@ -22,7 +22,8 @@ import numpy as np
 from robustfdi.robust.mu_structure import BlockStructure, last_axis_max, last_axis_sum, real_scaled
 
 __all__ = ["structured_unitary", "complex_power_iteration", "spectral_lower_bound", "singular_subspace_candidates",
-           "block_norms", "rayleigh_eigenpair", "frobenius_norms", "accurate_rayleigh", "eigen_score", "leading_singular", "gram_eigh",
+           "block_norms", "rayleigh_eigenpair", "frobenius_norms", "accurate_rayleigh", "eigen_score",
+           "leading_singular", "gram_eigh",
            "staged_candidates", "take_rows"]
 
 _TINY = 1e-300

@@ -320,8 +320,8 @@ def newton_dscaled_norm(scaling: DScaling, M, x0, *, sharpness, max_newton: int 
     pad = np.zeros((1, 1))
 
     def evaluate(rows, z, t, eigen=None, scaled=None):
-        return gram.values(M[rows] if scaled is None else None, np.concatenate([z, np.broadcast_to(pad, (z.shape[0], 1))], axis=1), t,
-                           eigen=eigen, scaled=scaled)
+        x = np.concatenate([z, np.broadcast_to(pad, (z.shape[0], 1))], axis=1)
+        return gram.values(M[rows] if scaled is None else None, x, t, eigen=eigen, scaled=scaled)
 
     first = None
     if start_eigen is not None and np.all(x0[:, -1] == 0):

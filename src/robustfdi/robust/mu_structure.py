@@ -26,7 +26,8 @@ import numpy as np
 
 from robustfdi.errors import InputError
 
-__all__ = ["BlockStructure", "block_structure", "last_axis_sum", "last_axis_max", "real_scaled", "FULL", "COMPLEX_SCALAR", "REAL_SCALAR"]
+__all__ = ["BlockStructure", "block_structure", "last_axis_sum", "last_axis_max", "real_scaled", "FULL",
+           "COMPLEX_SCALAR", "REAL_SCALAR"]
 
 FULL = "full"
 COMPLEX_SCALAR = "complex scalar"

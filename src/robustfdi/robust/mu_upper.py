@@ -32,8 +32,8 @@ from __future__ import annotations
 import numpy as np
 
 from robustfdi.robust.mu_bfgs import batched_bfgs
-from robustfdi.robust.mu_lower import (eigen_score, frobenius_norms, gram_eigh, leading_singular, staged_candidates, structured_unitary,
-                                       take_rows)
+from robustfdi.robust.mu_lower import (eigen_score, frobenius_norms, gram_eigh, leading_singular, staged_candidates,
+                                       structured_unitary, take_rows)
 from robustfdi.robust.mu_newton import newton_dscaled_norm
 from robustfdi.robust.mu_scaling import DScaling, d_scaling
 from robustfdi.robust.mu_structure import BlockStructure, real_scaled
@@ -151,7 +151,8 @@ def subspace_candidate(structure: BlockStructure, M: np.ndarray, A: np.ndarray, 
             return val
         k = rows[better]
         best[k], kept[1][k], kept[2][k], kept[3][k] = val[better], Q[better], lam[better], b[better]
-        kept[4][k] = real_scaled(v[better], D_right[k]) if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right[k], v[better])
+        kept[4][k] = (real_scaled(v[better], D_right[k]) if D_right.ndim == 2
+                      else np.einsum("kij,kj->ki", D_right[k], v[better]))
         return np.maximum(val, best[rows])
 
     staged_candidates(structure, U, V, s, score, double_rtol=double_rtol)
