@@ -395,7 +395,7 @@ def rayleigh_eigenpair(M: np.ndarray, Q: np.ndarray, x: np.ndarray):
     """(λ, residual) for the approximate eigenvector x of M Q (rows of unit norm):
     λ = xᴴ M Q x and ‖M Q x − λ x‖."""
     y = _matvec(M, _matvec(Q, x))
-    lam = np.sum(np.conj(x) * y, axis=1)
+    lam = last_axis_sum(np.conj(x) * y)
     r = y - lam[:, None] * x
     return lam, np.sqrt(last_axis_sum(r.real ** 2 + r.imag ** 2))
 
@@ -541,7 +541,7 @@ def complex_power_iteration(structure: BlockStructure, M: np.ndarray, b0: np.nda
         if it == 0 or it % check_every == check_every - 1 or it == iterations - 1:
             a, _ = _aligned(structure, ba, wa)
             y = _matvec(Ma, a)
-            lam = np.sum(np.conj(ba) * y, axis=1)
+            lam = last_axis_sum(np.conj(ba) * y)
             r = y - lam[:, None] * ba
             val = np.abs(lam) - np.sqrt(last_axis_sum(r.real ** 2 + r.imag ** 2))
             gain = val > best[act] * (1.0 + stall_rtol)

@@ -118,7 +118,7 @@ class _ScaledGram:
         hess_F = np.real(weighted @ np.conj(np.swapaxes(flat, 1, 2)))
         for (i, j), Sij in zip(self.pairs, self.pair_masks):
             Yij = VH @ (Sij * A)
-            diag = 2.0 * np.real(np.sum(Yij * Y_conj + Yi[i] * Yi_conj[j], axis=2))
+            diag = 2.0 * np.real(last_axis_sum(Yij * Y_conj + Yi[i] * Yi_conj[j]))
             second = np.einsum("ka,ka->k", diag, psi)
             hess_F[:, i, j] += second
             if i != j:

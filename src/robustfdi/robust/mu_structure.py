@@ -247,12 +247,17 @@ def block_structure(blocks) -> BlockStructure:
 
 
 def last_axis_sum(v: np.ndarray) -> np.ndarray:
-    """``np.sum(v, axis=-1)`` of a real array, as elementwise additions where the last axis is
-    short (< 8): numpy adds fewer than 8 terms in sequence, so the result is the same to the
-    bit, in a fifth of the time on the batch's (1000, 3) rows (a reduction's setup dominates).
-    (Also for another axis moved last: numpy sums a short middle axis in sequence too.)"""
+    """``np.sum(v, axis=-1)`` as elementwise additions where the last axis is short, in a fifth
+    of the time on the batch's (1000, 3) rows (a reduction's setup dominates), and in numpy's
+    own order, so the result is the same to the bit (measured with numpy 2.4): fewer than 8
+    doubles are added in sequence (real rows of < 8, complex rows of < 4 entries), and a
+    complex row of 4 (8 doubles) as (v₀ + v₁) + (v₂ + v₃).  (Also for another axis moved
+    last: numpy sums a short middle axis in sequence too.)"""
     n = v.shape[-1]
-    if n >= 8 or n < 2:
+    complex_row = np.iscomplexobj(v)
+    if complex_row and n == 4:
+        return (v[..., 0] + v[..., 1]) + (v[..., 2] + v[..., 3])
+    if n < 2 or n >= (4 if complex_row else 8):
         return np.sum(v, axis=-1)
     out = v[..., 0] + v[..., 1]
     for i in range(2, n):
