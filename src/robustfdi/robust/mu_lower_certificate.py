@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from robustfdi.robust.mu_lower import accurate_rayleigh, take_rows as _rows
-from robustfdi.robust.mu_structure import last_axis_sum, real_scaled
+from robustfdi.robust.mu_structure import last_axis_sum, real_scaled, row_norms
 
 __all__ = ["sigma_max", "structured_norm", "delta_defects", "certified_lower"]
 
@@ -94,7 +94,7 @@ def _eigenpair(st, M, D0, vectors, real_rtol):
     lam, x = np.zeros(nw, dtype=complex), np.zeros((nw, M.shape[1]), dtype=complex)
     dense = np.ones(nw, dtype=bool)
     if vectors is not None:
-        v = real_scaled(vectors, 1.0 / np.maximum(np.linalg.norm(vectors, axis=1), 1e-300)[:, None])
+        v = real_scaled(vectors, 1.0 / np.maximum(row_norms(vectors), 1e-300)[:, None])
         lam_r, good = accurate_rayleigh(M, D0, v)
         mag = np.abs(lam_r)
         if st.has_real:

@@ -26,7 +26,7 @@ import numpy as np
 
 from robustfdi.errors import InputError
 
-__all__ = ["BlockStructure", "block_structure", "last_axis_sum", "last_axis_max", "real_scaled", "FULL",
+__all__ = ["BlockStructure", "block_structure", "last_axis_sum", "last_axis_max", "row_norms", "real_scaled", "FULL",
            "COMPLEX_SCALAR", "REAL_SCALAR"]
 
 FULL = "full"
@@ -276,6 +276,12 @@ def last_axis_max(v: np.ndarray) -> np.ndarray:
     for i in range(2, n):
         np.maximum(out, v[..., i], out=out)
     return out
+
+
+def row_norms(v: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(v, axis=-1)`` of complex rows, as numpy forms it (√Σ Re(v̄v), measured
+    equal to the bit) but with :func:`last_axis_sum` for the sum."""
+    return np.sqrt(last_axis_sum((np.conj(v) * v).real))
 
 
 def real_scaled(z: np.ndarray, factor) -> np.ndarray:

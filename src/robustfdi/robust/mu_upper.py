@@ -36,7 +36,7 @@ from robustfdi.robust.mu_lower import (eigen_score, frobenius_norms, gram_eigh, 
                                        structured_unitary, take_rows)
 from robustfdi.robust.mu_newton import newton_dscaled_norm
 from robustfdi.robust.mu_scaling import DScaling, d_scaling
-from robustfdi.robust.mu_structure import BlockStructure, real_scaled
+from robustfdi.robust.mu_structure import BlockStructure, real_scaled, row_norms
 
 __all__ = ["minimize_dscaled_norm", "subspace_candidate", "left_solve", "SHARPNESS",
            "NEWTON_SHARPNESS"]
@@ -139,7 +139,7 @@ def subspace_candidate(structure: BlockStructure, M: np.ndarray, A: np.ndarray, 
     def score(rows, u, v):
         Q = structured_unitary(structure, u, v)
         b = left_solve(take_rows(D_left, rows), u)
-        b = real_scaled(b, 1.0 / np.linalg.norm(b, axis=1)[:, None])
+        b = real_scaled(b, 1.0 / row_norms(b)[:, None])
         val, lam, b = eigen_score(take_rows(M, rows), Q, b, screen_rtol=screen_rtol, return_vectors=True,
                                   frobenius=take_rows(frobenius, rows))
         best = kept[0]
