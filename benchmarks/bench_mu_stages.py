@@ -66,12 +66,13 @@ def _count_newton(counts):
     for cls in (mu_newton._ScaledGram, mu_upper_mixed._DGNewton):
         inner = cls.values
 
-        def counted(self, M, *args, _inner=inner, _name=cls.__name__, **kwargs):
-            _add(counts, f"{_name}.values", M.shape[0])
-            *out, derivatives = _inner(self, M, *args, **kwargs)
+        def counted(self, M, x, *args, _inner=inner, _name=cls.__name__, **kwargs):
+            # rows from x: M is None where the caller passes the scaled matrix itself
+            _add(counts, f"{_name}.values", x.shape[0])
+            *out, derivatives = _inner(self, M, x, *args, **kwargs)
 
             def derivatives_counted(sel=None, _derivatives=derivatives):
-                _add(counts, f"{_name} derivatives", M.shape[0] if sel is None else len(sel))
+                _add(counts, f"{_name} derivatives", x.shape[0] if sel is None else len(sel))
                 return _derivatives(sel)
 
             return (*out, derivatives_counted)
