@@ -19,10 +19,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from robustfdi.robust.mu_structure import BlockStructure
+from robustfdi.robust.mu_structure import BlockStructure, last_axis_max, last_axis_sum, real_scaled
 
 __all__ = ["structured_unitary", "complex_power_iteration", "spectral_lower_bound", "singular_subspace_candidates",
-           "block_norms", "rayleigh_eigenpair", "accurate_rayleigh", "eigen_score", "leading_singular", "gram_eigh",
+           "block_norms", "rayleigh_eigenpair", "frobenius_norms", "accurate_rayleigh", "eigen_score",
+           "leading_singular", "gram_eigh",
            "staged_candidates", "take_rows"]
 
 _TINY = 1e-300
@@ -30,23 +31,25 @@ _TINY = 1e-300
 _SQUARES_NORMAL = 1e-140
 
 
-def block_norms(v: np.ndarray, starts: np.ndarray, block_of: np.ndarray) -> np.ndarray:
-    """(nw, b) Euclidean norms of the blocks of the rows of v (block k starts at ``starts[k]``;
-    ``block_of`` maps each entry to its block), scaled first where a square would underflow.
+def block_norms(structure: BlockStructure, v: np.ndarray, side: str) -> np.ndarray:
+    """(nw, b) Euclidean norms of the blocks of the rows of v (the structure's ``side``, "in"
+    for ΣC-vectors, "out" for ΣR-vectors), scaled first where a square would underflow.
 
     The power iteration drives the components of weakly coupled blocks towards zero
     geometrically (1e-18 per step for the distillation column's order-0 controller); a
     plain sqrt(Σ|v|²) of entries near 1e-160 squares them into the subnormal range and
     loses up to 4 digits, so a "unit" block came out with norm 1.00037 (issue 4).
     """
-    n = np.sqrt(np.add.reduceat(v.real ** 2 + v.imag ** 2, starts, axis=1))
+    n = np.sqrt(structure.block_sums(v.real ** 2 + v.imag ** 2, side))
     small = n < _SQUARES_NORMAL
     if np.any(small):
+        starts = structure.in_starts if side == "in" else structure.out_starts
+        block_of = structure.in_block if side == "in" else structure.out_block
         big = np.maximum.reduceat(np.abs(v), starts, axis=1)
         # blocks below _TINY count as zero for every caller: left unscaled (1/big would overflow)
         safe = np.where(big > _TINY, big, 1.0)
         scaled = v / safe[:, block_of]
-        rescaled = safe * np.sqrt(np.add.reduceat(scaled.real ** 2 + scaled.imag ** 2, starts, axis=1))
+        rescaled = safe * np.sqrt(structure.block_sums(scaled.real ** 2 + scaled.imag ** 2, side))
         n = np.where(small, rescaled, n)
     return n
 
@@ -65,7 +68,7 @@ def _repeated_phases(structure: BlockStructure, b: np.ndarray, w: np.ndarray) ->
 def _unit_blocks(v, nrm, starts, block_of, full):
     """v with every full block scaled to unit norm (a zero block becomes its first basis vector)."""
     zero = nrm <= _TINY
-    out = v / np.where(zero, 1.0, nrm)[:, block_of]
+    out = real_scaled(v, 1.0 / np.where(zero, 1.0, nrm)[:, block_of])
     if np.any(zero & full):
         out = np.where(zero[:, block_of], 0.0, out)
         out[:, starts] += np.where(zero & full, 1.0, 0.0)
@@ -75,10 +78,10 @@ def _unit_blocks(v, nrm, starts, block_of, full):
 def structured_unitary(structure: BlockStructure, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     """The (nw, ΣR, ΣC) structured Q aligning Q b with w block by block (σ̄(Q) = 1)."""
     st = structure
-    bh = _unit_blocks(b, block_norms(b, st.in_starts, st.in_block), st.in_starts, st.in_block, st.full)
-    wh = _unit_blocks(w, block_norms(w, st.out_starts, st.out_block), st.out_starts, st.out_block, st.full)
+    bh = _unit_blocks(b, block_norms(st, b, "in"), st.in_starts, st.in_block, st.full)
+    wh = _unit_blocks(w, block_norms(st, w, "out"), st.out_starts, st.out_block, st.full)
     Q = wh[:, :, None] * np.conj(bh)[:, None, :]
-    np.multiply(Q, st.full_mask, out=Q)
+    np.copyto(Q, 0.0, where=st.off_full)
     if not np.all(st.full):
         Q += _repeated_phases(st, b, w)[:, st.out_block][:, :, None] * st.repeated_pairs
     return Q
@@ -104,22 +107,24 @@ def spectral_lower_bound(M: np.ndarray, Q: np.ndarray, *, real_eigenvalue: bool 
     return best, lam_best
 
 
-def _block_grams(X: np.ndarray, starts: np.ndarray) -> np.ndarray:
+def _block_grams(structure: BlockStructure, X: np.ndarray, side: str) -> np.ndarray:
     """Per block, the Gram matrix of the two columns of X (nw, n, 2) restricted to the
-    block's rows (blocks start at ``starts``), as (nw, b, 4) real parts
+    block's rows (the structure's ``side``), as (nw, 4, b) real parts
     ``[|x₀|², |x₁|², Re x₀ᴴx₁, Im x₀ᴴx₁]``: all blocks in one reduction."""
-    x0, x1 = X[:, :, 0], X[:, :, 1]
-    cross = np.conj(x0) * x1
-    parts = np.stack([x0.real ** 2 + x0.imag ** 2, x1.real ** 2 + x1.imag ** 2, cross.real, cross.imag], axis=2)
-    return np.add.reduceat(parts, starts, axis=1)
+    parts = np.empty((X.shape[0], 4, X.shape[1]))
+    np.swapaxes(parts[:, :2], 1, 2)[...] = X.real ** 2 + X.imag ** 2
+    cross = np.conj(X[:, :, 0]) * X[:, :, 1]
+    parts[:, 2], parts[:, 3] = cross.real, cross.imag
+    return structure.block_sums(parts, side)
 
 
 def _pauli_coefficients(structure: BlockStructure, U2: np.ndarray, V2: np.ndarray):
     """(h0, h) (nw, b), (nw, b, 3) with H_i = h0_i I + h_i·(σx, σy, σz) for the Hermitian 2×2
     ``H_i = U₂,iᴴU₂,i − V₂,iᴴV₂,i`` of every block i (batched)."""
-    H = _block_grams(U2, structure.in_starts) - _block_grams(V2, structure.out_starts)
-    h0 = 0.5 * (H[:, :, 0] + H[:, :, 1])
-    h = np.stack([H[:, :, 2], -H[:, :, 3], 0.5 * (H[:, :, 0] - H[:, :, 1])], axis=2)
+    H = _block_grams(structure, U2, "in") - _block_grams(structure, V2, "out")
+    h0 = 0.5 * (H[:, 0] + H[:, 1])
+    h = np.empty(H.shape[:1] + H.shape[2:] + (3,))
+    h[:, :, 0], h[:, :, 1], h[:, :, 2] = H[:, 2], -H[:, 3], 0.5 * (H[:, 0] - H[:, 1])
     return h0, h
 
 
@@ -141,7 +146,7 @@ def _bloch_vector_on_planes(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float =
 def _onto_sphere(n0: np.ndarray, z: np.ndarray, null_free: np.ndarray) -> np.ndarray:
     """n₀ + √(1 − |n₀|²) z where z is a unit null direction (``null_free``) and |n₀| < 1, else
     n₀/|n₀| (z where n₀ = 0 and no null direction)."""
-    norm0 = np.sqrt(np.sum(n0 ** 2, axis=1))
+    norm0 = np.sqrt(last_axis_sum(n0 ** 2))
     extend = null_free & (norm0 < 1.0)
     n = np.where(extend[:, None], n0 + np.sqrt(np.maximum(1.0 - norm0 ** 2, 0.0))[:, None] * z,
                  n0 / np.maximum(norm0, _TINY)[:, None])
@@ -156,7 +161,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _unit_normal(d: np.ndarray) -> np.ndarray:
     """A unit vector orthogonal to each row d (nw, 3): d × e_k for the axis least aligned with d."""
     z = _cross(d, np.eye(3)[np.argmin(np.abs(d), axis=1)])
-    return z / np.maximum(np.sqrt(np.sum(z * z, axis=1)), _TINY)[:, None]
+    return z / np.maximum(np.sqrt(last_axis_sum(z * z)), _TINY)[:, None]
 
 
 def _bloch_vector_reduced(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float = 1e-9) -> np.ndarray:
@@ -169,7 +174,7 @@ def _bloch_vector_reduced(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float = 1
     with d the unit direction of the largest row and p = h d, the null direction a×c (made
     orthogonal to d) where that is not zero, else any normal of d.  All-zero rows go to the SVD."""
     nw, b = h0.shape
-    sq = lambda v: np.sum(v * v, axis=-1)  # noqa: E731
+    sq = lambda v: last_axis_sum(v * v)  # noqa: E731
     if b == 3:
         a, c = h[:, 0], h[:, 1]
         cross = _cross(a, c)
@@ -182,23 +187,26 @@ def _bloch_vector_reduced(h0: np.ndarray, h: np.ndarray, *, rank_rtol: float = 1
         cross, gram, two = np.zeros((nw, 3)), np.zeros(nw), np.zeros(nw, dtype=bool)
     n = np.empty((nw, 3))
     norms = sq(h)                                            # (nw, b)
-    largest = np.max(norms, axis=1)
+    largest = last_axis_max(norms)
     one = ~two & (largest > _TINY)
     if np.any(two):
         k = np.flatnonzero(two)
         n[k] = _rank_two_point(h0[k], h[k], cross[k], gram[k])
     if np.any(one):
         k = np.flatnonzero(one)
-        hk = h[k]
-        d = hk[np.arange(k.size), np.argmax(norms[k], axis=1)]
+        hk, cross_k = take_rows(h, k), take_rows(cross, k)     # no copies where k is every row
+        d = hk[np.arange(k.size), np.argmax(take_rows(norms, k), axis=1)]
         d = d / np.sqrt(sq(d))[:, None]
         p = np.einsum("kbj,kj->kb", hk, d)
-        n0 = d * (np.sum(p * -h0[k], axis=1) / sq(p))[:, None]
+        n0 = d * (last_axis_sum(p * -take_rows(h0, k)) / sq(p))[:, None]
         # a×c (the SVD's third direction where S₂ > 0) taken orthogonal to d: for nearly
         # parallel planes it carries rounding noise along d
-        z = cross[k] - np.sum(cross[k] * d, axis=1)[:, None] * d
+        z = cross_k - last_axis_sum(cross_k * d)[:, None] * d
         zz = sq(z)
-        z = np.where((zz > _TINY)[:, None], z / np.sqrt(np.maximum(zz, _TINY))[:, None], _unit_normal(d))
+        z = z / np.sqrt(np.maximum(zz, _TINY))[:, None]
+        vanished = np.flatnonzero(zz <= _TINY)
+        if vanished.size:
+            z[vanished] = _unit_normal(d[vanished])
         n[k] = _onto_sphere(n0, z, np.ones(k.size, dtype=bool))
     rest = np.flatnonzero(~two & ~one)
     if rest.size:
@@ -227,8 +235,8 @@ def double_sigma_candidate(structure: BlockStructure, U: np.ndarray, V: np.ndarr
     h0, h = _pauli_coefficients(structure, U2, V2)
     n = np.empty((h0.shape[0], 3))
     if len(structure) <= 3:
-        scale = np.maximum(np.max(np.abs(h), axis=(1, 2)), np.max(np.abs(h0), axis=1))
-        residual = np.maximum(np.abs(np.sum(h0, axis=1)), np.max(np.abs(np.sum(h, axis=1)), axis=1))
+        scale = np.maximum(last_axis_max(np.abs(h).reshape(h.shape[0], -1)), last_axis_max(np.abs(h0)))
+        residual = np.maximum(np.abs(last_axis_sum(h0)), last_axis_max(np.abs(last_axis_sum(np.moveaxis(h, 1, -1)))))
         summed = residual <= _PLANE_SUM_RTOL * np.maximum(scale, _TINY)
     else:
         summed = np.zeros(h0.shape[0], dtype=bool)
@@ -294,7 +302,7 @@ def leading_singular(A: np.ndarray, count: int = 2, eigen=None):
     near = W[:, :, :count]
     top = sigma[:, :count]
     inv = np.divide(1.0, top, out=np.zeros_like(top), where=top > 1e-300)
-    far = (AH @ near if left else A @ near) * inv[:, None, :]
+    far = real_scaled(AH @ near if left else A @ near, inv[:, None, :])
     return (sigma, near, far) if left else (sigma, far, near)
 
 
@@ -344,14 +352,14 @@ def staged_candidates(structure: BlockStructure, U: np.ndarray, V: np.ndarray, s
 def take_rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """a[rows] for an index array ``rows``, without a gathered copy (a itself) where rows is
     0, 1, …, len(a) − 1 (every row in order, the usual case)."""
-    if rows.size == a.shape[0] and (rows.size < 2 or np.all(rows[1:] > rows[:-1])):
+    if rows.size == a.shape[0] and (rows.size < 2 or (rows[1:] > rows[:-1]).all()):
         return a
     return a[rows]
 
 
 def _normalized(v: np.ndarray) -> np.ndarray:
     """Rows of v scaled to unit norm (zero rows stay zero: only used inside iterations)."""
-    return v / np.maximum(np.sqrt(np.sum(v.real ** 2 + v.imag ** 2, axis=1)), _TINY)[:, None]
+    return real_scaled(v, 1.0 / np.maximum(np.sqrt(last_axis_sum(v.real ** 2 + v.imag ** 2)), _TINY)[:, None])
 
 
 def _aligned(structure: BlockStructure, b: np.ndarray, w: np.ndarray):
@@ -361,12 +369,12 @@ def _aligned(structure: BlockStructure, b: np.ndarray, w: np.ndarray):
     is e₁); repeated block: a_i = q_i b_i, η_i = q̄_i w_i.
     """
     st = structure
-    nb_ = block_norms(b, st.in_starts, st.in_block)
-    nw_ = block_norms(w, st.out_starts, st.out_block)
+    nb_ = block_norms(st, b, "in")
+    nw_ = block_norms(st, w, "out")
     ratio_a = np.divide(nb_, nw_, out=np.zeros_like(nb_), where=nw_ > _TINY)
     ratio_e = np.divide(nw_, nb_, out=np.zeros_like(nb_), where=nb_ > _TINY)
-    a = w * ratio_a[:, st.out_block]
-    eta = b * ratio_e[:, st.in_block]
+    a = real_scaled(w, ratio_a[:, st.out_block])
+    eta = real_scaled(b, ratio_e[:, st.in_block])
     if not np.all(st.full):
         q = _repeated_phases(st, b, w)
         a = np.where(st.full[st.out_block], a, b[:, st.out_to_in] * q[:, st.out_block])
@@ -387,9 +395,9 @@ def rayleigh_eigenpair(M: np.ndarray, Q: np.ndarray, x: np.ndarray):
     """(λ, residual) for the approximate eigenvector x of M Q (rows of unit norm):
     λ = xᴴ M Q x and ‖M Q x − λ x‖."""
     y = _matvec(M, _matvec(Q, x))
-    lam = np.sum(np.conj(x) * y, axis=1)
+    lam = last_axis_sum(np.conj(x) * y)
     r = y - lam[:, None] * x
-    return lam, np.sqrt(np.sum(r.real ** 2 + r.imag ** 2, axis=1))
+    return lam, np.sqrt(last_axis_sum(r.real ** 2 + r.imag ** 2))
 
 
 # An eigenvector estimate x of MQ whose residual ‖MQx − λx‖ is at most EIGEN_RTOL·|λ| gives
@@ -400,14 +408,21 @@ EIGEN_RTOL = 1e-13
 EIGEN_FLOOR = 1e-6
 
 
-def accurate_rayleigh(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, return_residual=False):
+def frobenius_norms(M: np.ndarray) -> np.ndarray:
+    """‖M‖_F of each matrix of the batch, in one pass (each row's own sum: the same value
+    whichever batch the row is in)."""
+    flat = np.ascontiguousarray(M).reshape(M.shape[0], -1).view(float)
+    return np.sqrt(np.einsum("ki,ki->k", flat, flat))
+
+
+def accurate_rayleigh(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, return_residual=False, frobenius=None):
     """(λ, accurate): the Rayleigh quotient of the eigenvector estimate x (unit rows) of MQ,
     and where it is an eigenvalue to rounding (residual test above); with
-    ``return_residual`` also the residual ‖MQx − λx‖."""
+    ``return_residual`` also the residual ‖MQx − λx‖.  ``frobenius``: the
+    :func:`frobenius_norms` of M where the caller has them."""
     lam, res = rayleigh_eigenpair(M, Q, x)
     mag = np.abs(lam)
-    flat = np.ascontiguousarray(M).reshape(M.shape[0], -1).view(float)
-    scale = np.sqrt(np.einsum("ki,ki->k", flat, flat))       # ‖M‖_F, one pass
+    scale = frobenius_norms(M) if frobenius is None else frobenius
     ok = (res <= EIGEN_RTOL * mag) & (mag >= EIGEN_FLOOR * scale)
     return (lam, ok, res) if return_residual else (lam, ok)
 
@@ -432,15 +447,16 @@ def _rayleigh_step(MQ, x, lam):
             y = np.linalg.solve(shifted, x[:, :, None])[:, :, 0]
     except np.linalg.LinAlgError:
         return None
-    big = np.max(np.abs(y), axis=1)
+    big = last_axis_max(np.abs(y))
     usable = np.isfinite(big) & (big > 0)          # scaled first: |y| reaches 1e300 near λ
     if usable.all():
-        return _normalized(y / big[:, None])
+        return _normalized(real_scaled(y, 1.0 / big[:, None]))
     y = np.where(usable[:, None], y, x) / np.where(usable, big, 1.0)[:, None]
     return np.where(usable[:, None], _normalized(y), x)
 
 
-def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None, return_vectors=False):
+def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None, return_vectors=False,
+                frobenius=None):
     """(ρ-value, λ) per row, as :func:`spectral_lower_bound`: |λ| of an eigenvalue of MQ, the
     Rayleigh quotient of x where that is accurate (:func:`accurate_rayleigh`); where it is not,
     of x refined by up to ``_REFINE_STEPS`` Rayleigh quotient iteration steps
@@ -449,8 +465,10 @@ def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None
     (only on those rows).  With ``screen_rtol``, rows whose Rayleigh residual exceeds
     ``screen_rtol·|λ|`` (x far from an eigenvector: the vectors that built Q are not
     aligned) skip all that and get value 0, λ = 0.  ``return_vectors``: also return the
-    eigenvector estimates (refined where they were refined)."""
-    lam, ok, res = accurate_rayleigh(M, Q, x, return_residual=True)
+    eigenvector estimates (refined where they were refined).  ``frobenius``: the
+    :func:`frobenius_norms` of M where the caller has them."""
+    frobenius = frobenius_norms(M) if frobenius is None else frobenius
+    lam, ok, res = accurate_rayleigh(M, Q, x, return_residual=True, frobenius=frobenius)
     val = np.abs(lam)
     x = x.copy()
     rest = ~ok
@@ -460,14 +478,16 @@ def eigen_score(M: np.ndarray, Q: np.ndarray, x: np.ndarray, *, screen_rtol=None
         rest &= ~far
     tried = np.flatnonzero(rest & (val > 0))
     if tried.size:
-        MQ, vectors, shift = take_rows(M, tried) @ take_rows(Q, tried), x[tried], lam[tried]
+        Mt, Qt, frob_t = take_rows(M, tried), take_rows(Q, tried), frobenius[tried]
+        MQ, vectors, shift = Mt @ Qt, x[tried], lam[tried]
         pending = np.arange(tried.size)           # positions in ``tried`` not yet accurate
         for _ in range(_REFINE_STEPS):
             refined = _rayleigh_step(take_rows(MQ, pending), take_rows(vectors, pending), take_rows(shift, pending))
             if refined is None:
                 break
             rows = tried[pending]
-            lam_r, good = accurate_rayleigh(M[rows], Q[rows], refined)
+            lam_r, good = accurate_rayleigh(take_rows(Mt, pending), take_rows(Qt, pending), refined,
+                                            frobenius=frob_t[pending])
             good &= np.abs(lam_r) >= val[rows] * (1.0 - 1e-9)
             k = rows[good]
             lam[k], val[k], x[k] = lam_r[good], np.abs(lam_r[good]), refined[good]
@@ -521,9 +541,9 @@ def complex_power_iteration(structure: BlockStructure, M: np.ndarray, b0: np.nda
         if it == 0 or it % check_every == check_every - 1 or it == iterations - 1:
             a, _ = _aligned(structure, ba, wa)
             y = _matvec(Ma, a)
-            lam = np.sum(np.conj(ba) * y, axis=1)
+            lam = last_axis_sum(np.conj(ba) * y)
             r = y - lam[:, None] * ba
-            val = np.abs(lam) - np.sqrt(np.sum(r.real ** 2 + r.imag ** 2, axis=1))
+            val = np.abs(lam) - np.sqrt(last_axis_sum(r.real ** 2 + r.imag ** 2))
             gain = val > best[act] * (1.0 + stall_rtol)
             better = val > best[act]
             k = act[better]

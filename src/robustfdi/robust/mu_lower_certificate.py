@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from robustfdi.robust.mu_lower import accurate_rayleigh, take_rows as _rows
+from robustfdi.robust.mu_structure import last_axis_sum, real_scaled, row_norms
 
 __all__ = ["sigma_max", "structured_norm", "delta_defects", "certified_lower"]
 
@@ -26,9 +27,10 @@ def _sigma_max_2x2(A: np.ndarray) -> np.ndarray:
     """σ̄ of 2×2 matrices in closed form: σ̄² = (‖A‖_F² + sqrt(‖A‖_F⁴ − 4|det A|²))/2, the
     larger root of σ⁴ − ‖A‖_F² σ² + |det A|² = 0 (the discriminant written as
     (|a|²+|b|²−|c|²−|d|²)² + 4|a c̄ + b d̄|², a sum of squares, so it never cancels below 0)."""
-    big = np.max(np.abs(A), axis=(1, 2))
+    big = np.maximum(np.maximum(np.abs(A[:, 0, 0]), np.abs(A[:, 0, 1])),
+                     np.maximum(np.abs(A[:, 1, 0]), np.abs(A[:, 1, 1])))       # max|A_ij| without a reduction
     unit = np.where(big > 0, big, 1.0)
-    A = A / unit[:, None, None]               # squares of entries near 1e200 would overflow
+    A = real_scaled(A, 1.0 / unit[:, None, None])     # squares of entries near 1e200 would overflow
     a, b, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
     sq = lambda z: z.real ** 2 + z.imag ** 2  # noqa: E731
     frob = sq(a) + sq(b) + sq(c) + sq(d)
@@ -43,7 +45,9 @@ def structured_norm(st, Delta: np.ndarray) -> np.ndarray:
     out = np.zeros(Delta.shape[0])
     for blk in st.blocks:
         sub = Delta[:, blk.cols, blk.rows]
-        if min(blk.n_out, blk.n_in) == 1:
+        if blk.n_out == blk.n_in == 1:          # |δ|, without a reduction's setup
+            norm = np.sqrt(sub.real ** 2 + sub.imag ** 2)[:, 0, 0]
+        elif min(blk.n_out, blk.n_in) == 1:
             norm = np.sqrt(np.sum(sub.real ** 2 + sub.imag ** 2, axis=(1, 2)))
         elif blk.n_out == blk.n_in == 2:
             norm = _sigma_max_2x2(sub)
@@ -74,7 +78,7 @@ def delta_defects(st, M, Delta, lower, vectors=None, delta_norm=None):
     else:
         x = _rows(vectors, pos)
         y = (M_pos @ (Delta_pos @ x[:, :, None]))[:, :, 0]
-        norm = lambda v: np.sqrt(np.sum(v.real ** 2 + v.imag ** 2, axis=1))  # noqa: E731
+        norm = lambda v: np.sqrt(last_axis_sum(v.real ** 2 + v.imag ** 2))  # noqa: E731
         out[1, pos] = norm(x - y) / np.maximum(norm(x), norm(y))
     norm = structured_norm(st, Delta_pos) if delta_norm is None else delta_norm[pos]
     out[2, pos] = np.abs(norm * lower[pos] - 1.0)
@@ -90,7 +94,7 @@ def _eigenpair(st, M, D0, vectors, real_rtol):
     lam, x = np.zeros(nw, dtype=complex), np.zeros((nw, M.shape[1]), dtype=complex)
     dense = np.ones(nw, dtype=bool)
     if vectors is not None:
-        v = vectors / np.maximum(np.linalg.norm(vectors, axis=1), 1e-300)[:, None]
+        v = real_scaled(vectors, 1.0 / np.maximum(row_norms(vectors), 1e-300)[:, None])
         lam_r, good = accurate_rayleigh(M, D0, v)
         mag = np.abs(lam_r)
         if st.has_real:
@@ -128,7 +132,7 @@ def _certify(st, M, candidate, vectors=None, *, verify_rtol, real_rtol):
     norm = structured_norm(st, candidate)
     rows = np.flatnonzero((norm > 0) & np.isfinite(norm))
     if rows.size:
-        D0 = _rows(candidate, rows) / _rows(norm, rows)[:, None, None]
+        D0 = real_scaled(_rows(candidate, rows), 1.0 / _rows(norm, rows)[:, None, None])
         lam, xr = _eigenpair(st, _rows(M, rows), D0, None if vectors is None else _rows(vectors, rows), real_rtol)
         found = lam != 0
         if not np.all(found):
@@ -163,7 +167,8 @@ def certified_lower(st, M, candidate, vectors=None, *, verify_rtol, real_rtol):
     its check the structured identity rotation is certified instead, else lower = 0.
     ``fallback`` marks those rows (a failed candidate is never reported)."""
     lower, Delta, ok = _certify(st, M, candidate, vectors, verify_rtol=verify_rtol, real_rtol=real_rtol)
-    failed = np.flatnonzero(~ok & np.any(candidate != 0, axis=(1, 2)))
+    failed = np.flatnonzero(~ok)
+    failed = failed[np.any(candidate[failed] != 0, axis=(1, 2))]
     if failed.size:
         rotation = np.broadcast_to(_structured_rotation(st), (failed.size, st.n_out, st.n_in)).copy()
         lower[failed], Delta[failed], _ = _certify(st, M[failed], rotation, verify_rtol=verify_rtol,

@@ -22,11 +22,14 @@ the whole active batch plus ``O(b²)`` small matrix products.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from robustfdi.robust.mu_bfgs import PARAMETER_LIMIT
-from robustfdi.robust.mu_lower import gram_eigh
-from robustfdi.robust.mu_scaling import DScaling
+from robustfdi.robust.mu_lower import gram_eigh, take_rows
+from robustfdi.robust.mu_scaling import DScaling, d_scaling
+from robustfdi.robust.mu_structure import last_axis_sum
 
 __all__ = ["newton_dscaled_norm", "batched_newton"]
 
@@ -65,15 +68,16 @@ class _ScaledGram:
         self.S = np.swapaxes(free, 1, 2) if self.transpose else free
         p = self.S.shape[0]
         self.pairs = [(i, j) for i in range(p) for j in range(i, p)]
+        self.pair_masks = [self.S[i] * self.S[j] for i, j in self.pairs]      # ∂²A/∂x_i∂x_j = S_i S_j ∘ A
 
-    def values(self, M, x, t, eigen=None):
+    def values(self, M, x, t, eigen=None, scaled=None):
         """(f_t, log σ̄, log(σ₂/σ̄), derivatives) at each row of x (nw, b), where
         ``derivatives(sel=None)`` returns (∇f_t, ∇²f_t) with respect to x[:, :-1] of the rows
         ``sel`` (all rows if None) from this evaluation's eigendecomposition: a line search
         needs them only at the points it accepts.  ``eigen``: the Gram eigendecomposition of
-        the scaled matrix at x (:func:`robustfdi.robust.mu_lower.gram_eigh`) where the caller
-        has it already."""
-        A = self.scaling.scaled(M, x)
+        the scaled matrix at x (:func:`robustfdi.robust.mu_lower.gram_eigh`), and ``scaled`` that
+        matrix (:meth:`DScaling.scaled`), where the caller has them already."""
+        A = self.scaling.scaled(M, x) if scaled is None else scaled
         if self.transpose:
             A = np.conj(np.swapaxes(A, 1, 2))
         lam, V = gram_eigh(A) if eigen is None else eigen
@@ -82,7 +86,7 @@ class _ScaledGram:
         u[:, -1] = 1.0                    # also where A = 0 (λ_max = 0 < c)
         with np.errstate(divide="ignore", under="ignore"):
             power = np.exp(0.5 * t * np.log(np.maximum(u, 1e-300)))               # u^{t/2}
-        F = np.sum(power, axis=1)
+        F = last_axis_sum(power)
         f = np.log(F) / t + 0.5 * np.log(c)
         second = 0.5 * np.log(np.maximum(u[:, -2], 1e-300)) if u.shape[1] > 1 else np.full(x.shape[0], -np.inf)
 
@@ -101,9 +105,10 @@ class _ScaledGram:
         VH = np.conj(np.swapaxes(V, 1, 2))
         Y = VH @ A
         Yi = [VH @ (Si * A) for Si in self.S]
+        YH, Y_conj, Yi_conj = np.conj(np.swapaxes(Y, 1, 2)), np.conj(Y), [np.conj(Yk) for Yk in Yi]
         Gi = []
         for Yk in Yi:
-            P = Yk @ np.conj(np.swapaxes(Y, 1, 2))
+            P = Yk @ YH
             Gi.append(P + np.conj(np.swapaxes(P, 1, 2)))
         D1 = np.stack(Gi, axis=1)                                             # (nw, p, n, n)
         grad_F = np.einsum("kiaa,ka->ki", D1.real, psi)
@@ -111,9 +116,9 @@ class _ScaledGram:
         flat = D1.reshape(D1.shape[0], D1.shape[1], -1)
         weighted = flat * psi1.reshape(psi1.shape[0], 1, -1)
         hess_F = np.real(weighted @ np.conj(np.swapaxes(flat, 1, 2)))
-        for i, j in self.pairs:
-            Yij = VH @ ((self.S[i] * self.S[j]) * A)
-            diag = 2.0 * np.real(np.sum(Yij * np.conj(Y) + Yi[i] * np.conj(Yi[j]), axis=2))
+        for (i, j), Sij in zip(self.pairs, self.pair_masks):
+            Yij = VH @ (Sij * A)
+            diag = 2.0 * np.real(last_axis_sum(Yij * Y_conj + Yi[i] * Yi_conj[j]))
             second = np.einsum("ka,ka->k", diag, psi)
             hess_F[:, i, j] += second
             if i != j:
@@ -121,6 +126,12 @@ class _ScaledGram:
         grad = grad_F / (t * F[:, None])
         hess = hess_F / (t * F[:, None, None]) - t * grad[:, :, None] * grad[:, None, :]
         return grad, hess
+
+
+@lru_cache(maxsize=64)
+def _scaled_gram(structure) -> _ScaledGram:
+    """The :class:`_ScaledGram` of a structure, built once (~17 µs of index arrays a call)."""
+    return _ScaledGram(d_scaling(structure))
 
 
 # The Newton direction floors the Hessian's eigenvalues at this fraction of the largest.
@@ -180,8 +191,11 @@ def _symmetric_eigh(H):
     theta = 0.5 * np.arctan2(2.0 * b, a - d)
     c, s = np.cos(theta), np.sin(theta)
     # (c, s) belongs to m + r, (−s, c) to m − r
-    Q = np.stack([np.stack([-s, c], axis=1), np.stack([c, s], axis=1)], axis=2)
-    return np.stack([m - r, m + r], axis=1), Q
+    Q = np.empty_like(H)
+    Q[:, 0, 0], Q[:, 1, 0], Q[:, 0, 1], Q[:, 1, 1] = -s, c, c, s
+    w = np.empty((H.shape[0], 2))
+    w[:, 0], w[:, 1] = m - r, m + r
+    return w, Q
 
 
 def batched_newton(evaluate, z0, *, sharpness, max_newton: int = 8, rtol: float = 1e-12, stop_below=None,
@@ -289,14 +303,15 @@ def _stationary_at(evaluate, rows, z, t, rtol, track):
 
 
 def newton_dscaled_norm(scaling: DScaling, M, x0, *, sharpness, max_newton: int = 8, rtol: float = 1e-12,
-                        check_first=None, start_eigen=None):
+                        check_first=None, start_eigen=None, start_scaled=None):
     """Minimize σ̄(D_L M D_R⁻¹) over scalar scalings by :func:`batched_newton` on the smoothed
     objective (the last block's scaling fixed at 1); return (best log σ̄, its x, finished).
     The reported value is the smallest true log σ̄ evaluated: a valid bound whatever the
     iteration does.  ``check_first``: see :func:`batched_newton`.  ``start_eigen``: the Gram
     eigendecomposition (:func:`robustfdi.robust.mu_lower.gram_eigh`) of the scaled matrix at
-    x0, reused by the ``check_first`` evaluation where x0's last scaling is already 1."""
-    gram = _ScaledGram(scaling)
+    x0, and ``start_scaled`` that matrix (:meth:`DScaling.scaled` of M at x0), reused by the
+    ``check_first`` evaluation where x0's last scaling is already 1."""
+    gram = _scaled_gram(scaling.structure)
     x = x0 - x0[:, -1:]
     if gram.S.shape[0] == 0:          # one block: nothing to scale
         A = scaling.scaled(M, x)
@@ -304,15 +319,16 @@ def newton_dscaled_norm(scaling: DScaling, M, x0, *, sharpness, max_newton: int 
         return 0.5 * np.log(np.maximum(top, 1e-300)), x, np.ones(x.shape[0], dtype=bool)
     pad = np.zeros((1, 1))
 
-    def evaluate(rows, z, t, eigen=None):
-        return gram.values(M[rows], np.concatenate([z, np.broadcast_to(pad, (z.shape[0], 1))], axis=1), t,
-                           eigen=eigen)
+    def evaluate(rows, z, t, eigen=None, scaled=None):
+        x = np.concatenate([z, np.broadcast_to(pad, (z.shape[0], 1))], axis=1)
+        return gram.values(M[rows] if scaled is None else None, x, t, eigen=eigen, scaled=scaled)
 
     first = None
     if start_eigen is not None and np.all(x0[:, -1] == 0):
         # x = x0 here: the scaled matrix at z0 is the one start_eigen decomposes
         def first(rows, z, t):
-            return evaluate(rows, z, t, tuple(e[rows] for e in start_eigen))
+            return evaluate(rows, z, t, tuple(take_rows(e, rows) for e in start_eigen),
+                            None if start_scaled is None else take_rows(start_scaled, rows))
 
     best, z, done = batched_newton(evaluate, x[:, :-1], sharpness=sharpness, max_newton=max_newton, rtol=rtol,
                                    check_first=check_first, evaluate_first=first)

@@ -12,12 +12,13 @@ use (no block assembly, no inverses; Packard & Doyle 1993, sec. 9, for the D-sca
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
-from robustfdi.robust.mu_structure import REAL_SCALAR, BlockStructure
+from robustfdi.robust.mu_structure import REAL_SCALAR, BlockStructure, last_axis_sum, real_scaled
 
-__all__ = ["DScaling", "GScaling", "perron_start", "osborne_start", "diagonally_scaled"]
+__all__ = ["DScaling", "d_scaling", "GScaling", "perron_start", "osborne_start", "diagonally_scaled"]
 
 
 @dataclass
@@ -59,7 +60,7 @@ class DScaling:
         """Gradient of a scalar-scaled x from the diagonals of Pl (nw, ΣC) and Pr (nw, ΣR):
         per block ``Σ_rows Pl_rr − Σ_cols Pr_cc`` (see :meth:`gradient`)."""
         st = self.structure
-        return np.add.reduceat(left_diag, st.in_starts, axis=1) - np.add.reduceat(right_diag, st.out_starts, axis=1)
+        return st.block_sums(left_diag, "in") - st.block_sums(right_diag, "out")
 
     def blocks_of(self, x: np.ndarray) -> list:
         """Per block: (nw,) positive scalars (full) or (nw, N, N) lower-triangular L."""
@@ -127,9 +128,20 @@ class DScaling:
         return x
 
 
+@lru_cache(maxsize=64)
+def d_scaling(structure: BlockStructure) -> DScaling:
+    """``DScaling(structure)``, one per structure instance (its offsets cost ~30 µs a call,
+    several calls per ``mussv``; neither is modified after construction)."""
+    return DScaling(structure)
+
+
 def diagonally_scaled(M: np.ndarray, d_left: np.ndarray, d_right: np.ndarray) -> np.ndarray:
-    """diag(d_left) M diag(d_right)⁻¹ per row, elementwise (d_left (nw, ΣC), d_right (nw, ΣR))."""
-    return d_left[:, :, None] * M / d_right[:, None, :]
+    """diag(d_left) M diag(d_right)⁻¹ per row, elementwise (d_left (nw, ΣC), d_right (nw, ΣR)):
+    numpy's ``d_left[:, :, None] * M / d_right[:, None, :]`` to the bit, on M's real view
+    (:func:`robustfdi.robust.mu_structure.real_scaled`)."""
+    scaled = real_scaled(M, d_left[:, :, None])
+    scaled.view(float)[...] *= np.repeat(1.0 / d_right, 2, axis=1)[:, None, :]
+    return scaled
 
 
 def perron_start(structure: BlockStructure, M: np.ndarray, *, regularization: float = 1e-6) -> np.ndarray:
@@ -233,7 +245,8 @@ def osborne_start(structure: BlockStructure, M: np.ndarray, *, sweeps: int = 12)
     """
     st = structure
     power = M.real ** 2 + M.imag ** 2
-    power = np.add.reduceat(np.add.reduceat(power, st.in_starts, axis=1), st.out_starts, axis=2)
+    # rows of a block summed first, then its columns (as two reduceats along axes 1 and 2)
+    power = st.block_sums(st.block_sums(np.swapaxes(power, 1, 2), "in").swapaxes(1, 2), "out")
     b = power.shape[1]
     power = power * (1.0 - np.eye(b))
     into = [np.ascontiguousarray(power[:, i, :]) for i in range(b - 1)]
@@ -244,8 +257,8 @@ def osborne_start(structure: BlockStructure, M: np.ndarray, *, sweeps: int = 12)
     for _ in range(sweeps):
         previous = logd.copy()
         for i in range(b - 1):
-            rows = np.sum(into[i] / d2, axis=1)
-            cols = np.sum(out_of[i] * d2, axis=1)
+            rows = last_axis_sum(into[i] / d2)
+            cols = last_axis_sum(out_of[i] * d2)
             ok = (rows > tiny) & (cols > tiny)
             if ok.all():                      # every block coupled (the usual case)
                 logd[:, i] = 0.25 * (np.log(cols) - np.log(rows))

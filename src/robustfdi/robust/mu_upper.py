@@ -32,11 +32,11 @@ from __future__ import annotations
 import numpy as np
 
 from robustfdi.robust.mu_bfgs import batched_bfgs
-from robustfdi.robust.mu_lower import (eigen_score, gram_eigh, leading_singular, staged_candidates, structured_unitary,
-                                       take_rows)
+from robustfdi.robust.mu_lower import (eigen_score, frobenius_norms, gram_eigh, leading_singular, staged_candidates,
+                                       structured_unitary, take_rows)
 from robustfdi.robust.mu_newton import newton_dscaled_norm
-from robustfdi.robust.mu_scaling import DScaling
-from robustfdi.robust.mu_structure import BlockStructure
+from robustfdi.robust.mu_scaling import DScaling, d_scaling
+from robustfdi.robust.mu_structure import BlockStructure, real_scaled, row_norms
 
 __all__ = ["minimize_dscaled_norm", "subspace_candidate", "left_solve", "SHARPNESS",
            "NEWTON_SHARPNESS"]
@@ -109,7 +109,7 @@ def left_solve(D_left: np.ndarray, u: np.ndarray) -> np.ndarray:
     """D_L⁻¹u per row: an elementwise division where every D_L is diagonal (``D_left`` given
     as the diagonals (nw, ΣC), or as matrices (nw, ΣC, ΣC) that all are)."""
     if D_left.ndim == 2:
-        return u / D_left
+        return real_scaled(u, 1.0 / D_left)
     diagonal = np.diagonal(D_left, axis1=1, axis2=2)
     if np.array_equal(D_left, diagonal[:, :, None] * np.eye(D_left.shape[1])):
         return u / diagonal
@@ -131,6 +131,7 @@ def subspace_candidate(structure: BlockStructure, M: np.ndarray, A: np.ndarray, 
     A's Gram eigendecomposition (:func:`robustfdi.robust.mu_lower.gram_eigh`) if computed."""
     s, U, V = leading_singular(A, eigen=eigen)
     nw = M.shape[0]
+    frobenius = frobenius_norms(M)
     kept = [np.full(nw, -1.0), np.zeros((nw, structure.n_out, structure.n_in), dtype=complex),
             np.zeros(nw, dtype=complex), np.zeros((nw, structure.n_in), dtype=complex),
             np.zeros((nw, structure.n_out), dtype=complex)]       # value, Q, λ, b, w of the best so far
@@ -138,18 +139,20 @@ def subspace_candidate(structure: BlockStructure, M: np.ndarray, A: np.ndarray, 
     def score(rows, u, v):
         Q = structured_unitary(structure, u, v)
         b = left_solve(take_rows(D_left, rows), u)
-        b /= np.linalg.norm(b, axis=1)[:, None]
-        val, lam, b = eigen_score(take_rows(M, rows), Q, b, screen_rtol=screen_rtol, return_vectors=True)
+        b = real_scaled(b, 1.0 / row_norms(b)[:, None])
+        val, lam, b = eigen_score(take_rows(M, rows), Q, b, screen_rtol=screen_rtol, return_vectors=True,
+                                  frobenius=take_rows(frobenius, rows))
         best = kept[0]
         better = val > best[rows]
         if better.all() and take_rows(best, rows) is best:
             # every row, all better (the first candidate): the new arrays are the best ones
-            w = D_right * v if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right, v)
+            w = real_scaled(v, D_right) if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right, v)
             kept[:] = [val.copy(), Q, lam, b, w]
             return val
         k = rows[better]
         best[k], kept[1][k], kept[2][k], kept[3][k] = val[better], Q[better], lam[better], b[better]
-        kept[4][k] = D_right[k] * v[better] if D_right.ndim == 2 else np.einsum("kij,kj->ki", D_right[k], v[better])
+        kept[4][k] = (real_scaled(v[better], D_right[k]) if D_right.ndim == 2
+                      else np.einsum("kij,kj->ki", D_right[k], v[better]))
         return np.maximum(val, best[rows])
 
     staged_candidates(structure, U, V, s, score, double_rtol=double_rtol)
@@ -175,7 +178,7 @@ def minimize_dscaled_norm(structure: BlockStructure, M: np.ndarray, x0: np.ndarr
     :func:`robustfdi.robust.mu_newton.newton_dscaled_norm` over ``newton_sharpness``,
     the others by BFGS (:func:`robustfdi.robust.mu_bfgs.batched_bfgs`) over ``sharpness``.
     """
-    scaling = DScaling(structure)
+    scaling = d_scaling(structure)
 
     def certified(idx, xs):
         Mi = take_rows(M, idx)
@@ -187,11 +190,11 @@ def minimize_dscaled_norm(structure: BlockStructure, M: np.ndarray, x0: np.ndarr
             D_left, D_right = structure.assemble(parts, "left"), structure.assemble(parts, "right")
             A = D_left @ Mi @ structure.assemble(scaling.inverse_blocks(parts), "right")
         if gap_rtol is None:
-            return np.zeros(idx.size, dtype=bool), np.linalg.svd(A, compute_uv=False)[:, 0], None, None
+            return np.zeros(idx.size, dtype=bool), np.linalg.svd(A, compute_uv=False)[:, 0], None, None, A
         eigen = gram_eigh(A)
         s, candidate = subspace_candidate(structure, Mi, A, D_left, D_right, screen_rtol=_GAP_SCREEN_RTOL,
                                           double_rtol=_GAP_DOUBLE_RTOL, eigen=eigen)
-        return candidate[0] >= s[:, 0] * (1.0 - gap_rtol), s[:, 0], candidate, eigen
+        return candidate[0] >= s[:, 0] * (1.0 - gap_rtol), s[:, 0], candidate, eigen, A
 
     def separated(idx, xs, t_next):
         # done when σ̄ is simple with (σ₂/σ̄)^t < 1e-16 (sharper surrogates equal log σ̄ near
@@ -208,17 +211,19 @@ def minimize_dscaled_norm(structure: BlockStructure, M: np.ndarray, x0: np.ndarr
         return done
 
     upper, x = np.empty(M.shape[0]), x0.copy()
-    done, s0, candidate, eigen = certified(np.arange(M.shape[0]), x0)
+    done, s0, candidate, eigen, A0 = certified(np.arange(M.shape[0]), x0)
     start = None if candidate is None else (s0, candidate)
     upper[done] = s0[done]
     rest = np.flatnonzero(~done)
     if rest.size and scaling.scalar:
         # nearly certified: most likely at the optimum already, tested there first
         near = start[1][0][rest] >= s0[rest] * (1.0 - _NEARLY_CERTIFIED) if start is not None else None
-        # the start's Gram eigendecomposition serves the first (stationarity) evaluation at x0
+        # the start's scaled matrix and its Gram eigendecomposition serve the first
+        # (stationarity) evaluation at x0
         best, x[rest], _ = newton_dscaled_norm(scaling, M[rest], x0[rest], sharpness=newton_sharpness,
                                                check_first=near,
-                                               start_eigen=None if eigen is None else tuple(e[rest] for e in eigen))
+                                               start_eigen=None if eigen is None else tuple(e[rest] for e in eigen),
+                                               start_scaled=A0[rest])
         upper[rest] = np.exp(best)
     elif rest.size:
         best, x[rest] = batched_bfgs(lambda idx, xs, t: _evaluate_complex(scaling, M[rest[idx]], xs, t), x0[rest],
