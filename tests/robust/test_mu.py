@@ -467,3 +467,17 @@ def test_two_real_scalars_on_complex_matrices_match_closed_form():
     assert np.all(b.upper >= exact * (1 - 1e-9))
     for k in np.flatnonzero(exact > 0)[:3]:
         _assert_delta_certificate(M[k], mussv(M[k], [[-1, 0], [-1, 0]]))
+
+
+@pytest.mark.xfail(strict=True, reason="known: on this repeated real block the D-G search stalls at points that "
+                                       "depend on the scale of M by up to 4e-4 (both bounds certified)")
+def test_mixed_bound_scale_invariance_on_a_stalling_repeated_real_block():
+    # hypothesis found it in the sixth round (seed 337, alpha 0.75); main failed it before
+    # that round's changes too.  The gap to the lower bound is 3.5e-3 here, so the restarts
+    # run, but the upper bound of 0.75 M is 4e-4 below 0.75 times that of M: at M the search
+    # stops above the D-G optimum.  An upper bound it stays (the certificate is checked).
+    blocks, _, M = _random_case([[-2, 0], [1, 1]], 337)
+    b, scaled = mussv(M, blocks), mussv(0.75 * M, blocks)
+    _assert_dg_certificate(M, b)
+    _assert_dg_certificate(0.75 * M, scaled)
+    assert scaled.upper == pytest.approx(0.75 * b.upper, rel=1e-4)
