@@ -58,7 +58,7 @@ def _uncontrollable_modes(A, B, eigenvalues, rank_tol):
     # ||[A, B]||_2 <= ||[A, B]||_F: a pencil whose smallest singular value clears
     # rank_tol max(1, ||[A, B]||_F) is controllable at lambda whatever the 2-norm, which
     # is then only computed (numpy's SVD without vectors) for a pencil below that bound
-    frobenius_scale = max(1.0, float(np.sqrt(np.add.reduce(AB * AB, axis=None))))     # np.sum's reduction
+    frobenius_scale = max(1.0, frobenius_bound(AB, 0.0))
     scale = None
     uncontrollable = []
     for lam in eigenvalues:

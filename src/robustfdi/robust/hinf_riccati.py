@@ -18,7 +18,7 @@ from scipy.linalg.lapack import dgees as _dgees, dtrsen as _dtrsen
 
 from robustfdi.robust.hinf_lapack import all_finite, eigh, eigvalsh, solve
 
-__all__ = ["RiccatiFailure", "near_axis_frequency", "stabilizing_solution"]
+__all__ = ["RiccatiFailure", "near_axis_frequency", "nearest_mirror_distances", "stabilizing_solution"]
 
 _TINY, _EPS = np.finfo(float).tiny, np.finfo(float).eps      # looked up once: each lookup costs microseconds
 # the reductions behind ndarray.min/max/sum, called without the methods' Python wrappers (the
@@ -92,13 +92,21 @@ def _near_axis_frequency(eigenvalues, magnitudes, abs_real, sdim, axis_tol):
     eigenvalue's nearest mirror candidate, the same numbers (entry by entry, to the bit)
     as the full matrix without its diagonal.
     """
-    stable, rest = eigenvalues[:sdim], eigenvalues[sdim:]
-    distance = np.abs(rest[:, None] + stable.conj()[None, :])   # |u_i + conj(s_j)| = |s_j + conj(u_i)|
-    nearest = np.concatenate([_min(distance, axis=0, initial=np.inf), _min(distance, axis=1, initial=np.inf)])
+    nearest = np.concatenate(nearest_mirror_distances(eigenvalues[:sdim], eigenvalues[sdim:]))
     on_axis = (abs_real <= axis_tol * magnitudes) | (nearest >= abs_real)
     if not np.count_nonzero(on_axis):
         return None
     return float(np.abs(eigenvalues[on_axis].imag).min())
+
+
+def nearest_mirror_distances(stable, rest):
+    """(for each of ``stable``, for each of ``rest``): the distance from the mirror image
+    -conj(lambda) of an eigenvalue of one half-plane to the nearest eigenvalue of the other
+    (inf where the other is empty), from one len(rest) x len(stable) matrix of
+    |u_i + conj(s_j)| = |s_j + conj(u_i)|.  Only the other half-plane can hold a mirror
+    closer than |Re lambda| (see :func:`_near_axis_frequency`)."""
+    distance = np.abs(rest[:, None] + stable.conj()[None, :])
+    return _min(distance, axis=0, initial=np.inf), _min(distance, axis=1, initial=np.inf)
 
 
 def _riccati_residual(X, F, G, Q, H_norm=0.0, good_enough=0.0):

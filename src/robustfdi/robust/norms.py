@@ -25,6 +25,7 @@ import numpy as np
 from robustfdi.errors import ConvergenceError, InputError
 from robustfdi.robust.hinf_lapack import (complex_solve, condition_exceeds, condition_number, eigvals, exceeds_norm,
                                          identity_minus, singular_values, solve)
+from robustfdi.robust.hinf_riccati import nearest_mirror_distances
 from robustfdi.robust.frequency_response import (  # noqa: F401  (freqresp: re-exported)
     balanced_realization as _balanced,
     estimated_response,
@@ -154,9 +155,9 @@ def _mirrors_found(eig) -> bool:
     stable, rest = eig[left], eig[~left]
     if stable.size == 0 or rest.size == 0:
         return False
-    distance = np.abs(rest[:, None] + stable.conj()[None, :])
-    return (np.count_nonzero(np.minimum.reduce(distance, axis=0) < np.abs(stable.real)) == stable.size
-            and np.count_nonzero(np.minimum.reduce(distance, axis=1) < np.abs(rest.real)) == rest.size)
+    to_stable, to_rest = nearest_mirror_distances(stable, rest)
+    return (np.count_nonzero(to_stable < np.abs(stable.real)) == stable.size
+            and np.count_nonzero(to_rest < np.abs(rest.real)) == rest.size)
 
 
 def linf_norm(sys, *, rtol: float = 1e-8, axis_tol: float = 1e-7, max_iter: int = 100,
