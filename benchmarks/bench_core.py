@@ -56,7 +56,7 @@ from bench_mu import distillation_inverse_based_loop, random_batch, run_ab13md  
 
 from robustfdi.robust.dk import dksyn  # noqa: E402
 from robustfdi.robust.hinf import hinfsyn  # noqa: E402
-from robustfdi.robust.mu import mussv  # noqa: E402
+from robustfdi.robust.mu import mu_analysis, mussv  # noqa: E402
 from robustfdi.robust.norms import freqresp, hinf_norm, lft_lower  # noqa: E402
 from robustfdi.robust.plant import pitch_axis_plant  # noqa: E402
 
@@ -177,11 +177,12 @@ class FormerWorker:
 def hinf_row(plant):
     t_ours, ours = best_time(lambda: hinfsyn(plant.P, plant.nmeas, plant.ncon, rtol=HINF_RTOL), HINF_CALLS,
                              clock=CPU)
-    t_peer, peer = best_time(lambda: control.hinfsyn(plant.P, plant.nmeas, plant.ncon), 3, clock=CPU)
-    achieved_peer = hinf_norm(lft_lower(plant.P, peer[0], plant.nmeas, plant.ncon))[0]
+    t_peer, (K_peer, _, gamma_peer, _) = best_time(lambda: control.hinfsyn(plant.P, plant.nmeas, plant.ncon), 3,
+                                                   clock=CPU)
+    achieved_peer = hinf_norm(lft_lower(plant.P, K_peer, plant.nmeas, plant.ncon))[0]
     return {"ours": t_ours, "peer": t_peer, "peer_name": "`control.hinfsyn`",
             "result": f"γ {ours.gamma:.6f} (achieved {ours.achieved_norm:.6f})",
-            "peer_result": f"reports {peer[2]:.6f}, achieves {achieved_peer:.6f}"}
+            "peer_result": f"reports {gamma_peer:.6f}, achieves {achieved_peer:.6f}"}
 
 
 def mu_row(M, blocks, nblock, itype, repeats):
@@ -212,7 +213,6 @@ def dk_row(case, use_dkpy):
             if case["referee"]:
                 peer_lower, peer_upper = referee(case["P"], K, case["nmeas"], case["ncon"], case["blocks"])
             else:
-                from robustfdi.robust.mu import mu_analysis
                 peak = mu_analysis(lft_lower(case["P"], K, case["nmeas"], case["ncon"]), case["blocks"]).rp_peak
                 peer_lower, peer_upper = peak.lower, peak.upper
             row["peer_result"] = f"μ {peer_lower:.4f} ≤ μ ≤ {peer_upper:.4f}"
