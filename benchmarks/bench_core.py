@@ -257,7 +257,12 @@ def main():
     parser.add_argument("--no-dkpy", action="store_true", help="skip dkpy (its distillation run takes ~30 s)")
     args = parser.parse_args()
     data = problems()
-    former = FormerWorker(args.former, data, args.repeats) if args.former else None
+    former = None
+    if args.former:
+        try:
+            former = FormerWorker(args.former, data, args.repeats)
+        except (subprocess.CalledProcessError, RuntimeError, OSError) as exc:   # no git history here, say
+            print(f"the issue's code ({args.former}) is not available ({exc}); its column stays empty")
     print(f"machine load average {os.getloadavg()[0]:.2f} at the start")
     rows, then = {}, {}
 
