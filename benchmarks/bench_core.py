@@ -52,7 +52,7 @@ import control  # noqa: E402
 import numpy as np  # noqa: E402
 from bench_dk import dkpy_or_failure, former_source, referee  # noqa: E402  (same directory: run as a script)
 from bench_hinf import best_time  # noqa: E402
-from bench_mu import distillation_inverse_based_loop, random_batch, run_ab13md  # noqa: E402
+from bench_mu import bench_mussv, distillation_inverse_based_loop, random_batch  # noqa: E402
 
 from robustfdi.robust.dk import dksyn  # noqa: E402
 from robustfdi.robust.hinf import hinfsyn  # noqa: E402
@@ -185,15 +185,12 @@ def hinf_row(plant):
             "peer_result": f"reports {gamma_peer:.6f}, achieves {achieved_peer:.6f}"}
 
 
-def mu_row(M, blocks, nblock, itype, repeats):
-    nblock, itype = np.asarray(nblock), np.asarray(itype)
-    t_ours, ours = best_time(lambda: mussv(M, blocks), repeats, clock=CPU)
-    t_cold, cold = best_time(lambda: run_ab13md(M, nblock, itype, warm=False), repeats, clock=CPU)
-    t_warm, warm = best_time(lambda: run_ab13md(M, nblock, itype, warm=True), repeats, clock=CPU)
-    reference = np.minimum(cold, warm)
-    return {"ours": t_ours, "peer": min(t_cold, t_warm), "peer_name": "`ab13md` loop",
-            "result": f"μ {np.max(ours.lower):.6f} ≤ μ ≤ {np.max(ours.upper):.6f}",
-            "peer_result": f"μ ≤ {reference.max():.6f}"}
+def mu_row(name, M, blocks, nblock, itype, repeats):
+    """bench_mu's comparison of one batch (it prints its detail: bounds frequency by frequency)."""
+    r = bench_mussv(name, M, blocks, nblock, itype, repeats)
+    return {"ours": r["time_mussv"], "peer": r["time_ab13md"], "peer_name": "`ab13md` loop",
+            "result": f"μ {r['peak_lower']:.6f} ≤ μ ≤ {r['peak_upper']:.6f}",
+            "peer_result": f"μ ≤ {r['peak_upper_ab13md']:.6f}"}
 
 
 def dk_row(case, use_dkpy):
@@ -286,7 +283,7 @@ def main():
     try:
         measure(HINF_ROW, lambda: hinf_row(data["hinf"]), "hinf", args.rounds)
         for name, key, blocks, nblock, itype in MU_CASES:
-            measure(name, lambda: mu_row(data[key], blocks, nblock, itype, args.repeats), name, args.rounds)
+            measure(name, lambda: mu_row(name, data[key], blocks, nblock, itype, args.repeats), name, args.rounds)
         for name, case in data["dk"].items():      # seconds each: one round
             measure(name, lambda: dk_row(case, not args.no_dkpy), name, 1)
     finally:
